@@ -1,0 +1,33 @@
+# Every target makes its own virtual environment on first use: a fresh clone needs only
+# python3 (>= 3.10) with venv and pip.
+VENV    ?= .venv
+PY      := $(VENV)/bin/python
+STAMP   := $(VENV)/.installed-stamp
+
+.PHONY: setup demo test bench lint clean
+
+$(STAMP): pyproject.toml
+	python3 -m venv $(VENV)
+	$(PY) -m pip install -q --upgrade pip
+	$(PY) -m pip install -q -e '.[test]'
+	touch $(STAMP)
+
+setup: $(STAMP)
+
+demo: $(STAMP)
+	$(VENV)/bin/studyctl simulate studies/fig2b_forward.toml --output runs/fig2b_forward.h5
+
+# The whole suite, then the kernel tests again with the JIT off, so that the kernels'
+# Python source is what the NumPy references check (a numba miscompile would differ).
+test: $(STAMP)
+	$(PY) -m pytest -q
+	NUMBA_DISABLE_JIT=1 $(PY) -m pytest -q tests/fe/test_kernels.py
+
+bench: $(STAMP)
+	$(PY) bench/forward.py
+
+lint: $(STAMP)
+	$(PY) -m compileall -q src plugins bench tests
+
+clean:
+	rm -rf $(VENV) runs build src/*.egg-info

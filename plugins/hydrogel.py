@@ -1,0 +1,114 @@
+"""Hydro-driven hydrogel: free swelling strain measured in a calibration experiment.
+
+Two ways to give the strain history u_i(t) along the local axes (engineering strain):
+
+* ``swelling = "exponential"``: first-order kinetics u_i(t) = u∞_i (1 − e^(−t/τ)) — the
+  paper's code uses 0.5 (1 − e^(−0.5 t)), i.e. u∞ = 0.5, τ = 2 s;
+* ``swelling = "table"``: a CSV of measurements (``time,u`` for isotropic swelling or
+  ``time,u_x,u_y,u_z``), linearly interpolated and held at its last value.
+
+``u_inf`` may be one number (the same on all local axes) or three.
+
+    [materials.gel]
+    model = "hydrogel"
+    E = 0.3            # MPa
+    nu = 0.45
+    viscosity = 0.03   # MPa·s
+    density = 1.1e-9   # tonne/mm³
+    swelling = "exponential"
+    u_inf = 0.307
+    tau = 2.0          # s
+"""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+
+import fourdp
+from fourdp.errors import UserError
+
+
+class Hydrogel(fourdp.Material):
+    kind = "hydrogel"
+
+    def __init__(self, name, *, u_inf=(0.5, 0.5, 0.5), tau=2.0, table=None, **common):
+        super().__init__(name, **common)
+        self.u_inf = np.broadcast_to(np.asarray(u_inf, float), (3,)).copy()
+        self.tau = float(tau)
+        self.table = table          # (times, strains (nt, 3)) or None
+
+    def stimulus_strain(self, t: float) -> np.ndarray:
+        if self.table is not None:
+            times, strains = self.table
+            return np.array([np.interp(t, times, strains[:, i]) for i in range(3)])
+        return self.u_inf * (1.0 - np.exp(-max(t, 0.0) / self.tau))
+
+    def stimulus_strain_rate(self, t: float) -> np.ndarray:
+        if self.table is not None:
+            times, strains = self.table
+            k = int(np.clip(np.searchsorted(times, t, side="right") - 1, 0, len(times) - 2))
+            if t >= times[-1] or t < times[0]:
+                return np.zeros(3)
+            return (strains[k + 1] - strains[k]) / (times[k + 1] - times[k])
+        return self.u_inf / self.tau * np.exp(-max(t, 0.0) / self.tau)
+
+    @classmethod
+    def from_table(cls, name, table, base_dir):
+        common = cls.common_fields(table)
+        kind = table.string("swelling", "exponential", choices=("exponential", "table"))
+        if kind == "exponential":
+            u_inf = table.vector("u_inf", check=lambda v: v > -1.0, what="> -1")
+            if len(u_inf) not in (1, 3):
+                raise table.error("u_inf", "must be one number or three (x, y, z)")
+            obj = cls(name, u_inf=u_inf if len(u_inf) == 3 else u_inf * 3,
+                      tau=table.number("tau", positive=True), **common)
+        else:
+            path = Path(base_dir) / table.string("file")
+            obj = cls(name, table=read_strain_table(path, table), **common)
+        table.finish()
+        return obj
+
+    def describe(self) -> dict:
+        d = super().describe()
+        if self.table is None:
+            d.update(swelling="exponential", u_inf=self.u_inf.tolist(), tau_s=self.tau)
+        else:
+            d.update(swelling="table", samples=len(self.table[0]))
+        return d
+
+
+def read_strain_table(path: Path, table) -> tuple[np.ndarray, np.ndarray]:
+    """Read ``time,u`` or ``time,u_x,u_y,u_z`` (header required, ``#`` comments skipped)."""
+    where = str(path)
+    try:
+        with open(path, newline="", encoding="utf-8") as fh:
+            rows = [r for r in csv.reader(fh) if r and not r[0].lstrip().startswith("#")]
+    except FileNotFoundError:
+        raise table.error("file", f"strain table {where} not found") from None
+    if len(rows) < 3:
+        raise UserError("needs a header and at least two rows", file=where)
+    header = [h.strip() for h in rows[0]]
+    if header not in (["time", "u"], ["time", "u_x", "u_y", "u_z"]):
+        raise UserError(f"header must be 'time,u' or 'time,u_x,u_y,u_z', got {','.join(header)}",
+                        file=where)
+    try:
+        data = np.array([[float(v) for v in r] for r in rows[1:]])
+    except ValueError as exc:
+        raise UserError(f"not a number: {exc}", file=where) from None
+    if data.shape[1] != len(header):
+        raise UserError("every row needs one value per column", file=where)
+    times = data[:, 0]
+    if np.any(np.diff(times) <= 0):
+        k = int(np.flatnonzero(np.diff(times) <= 0)[0]) + 3
+        raise UserError("column 'time' must be strictly increasing", file=where, line=k,
+                        field="time")
+    strains = np.repeat(data[:, 1:2], 3, axis=1) if data.shape[1] == 2 else data[:, 1:]
+    return times, strains
+
+
+@fourdp.hookimpl
+def fourdp_register_materials():
+    return [Hydrogel]

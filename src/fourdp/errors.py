@@ -1,0 +1,41 @@
+"""Errors a user can cause, reported as one line.
+
+Anything the user can get wrong (a model file, a value, a name) raises :class:`UserError`;
+the command line prints ``str(error)`` and exits with code 2. Everything else is a bug and
+keeps its traceback.
+"""
+
+from __future__ import annotations
+
+
+class UserError(Exception):
+    """A mistake in the user's input: names the file, the field and what is allowed."""
+
+    def __init__(self, message: str, *, file: str | None = None, field: str | None = None,
+                 line: int | None = None):
+        self.message = message
+        self.file = file
+        self.field = field
+        self.line = line
+        super().__init__(str(self))
+
+    def __str__(self) -> str:
+        where = []
+        if self.file:
+            where.append(f"{self.file}:{self.line}" if self.line else str(self.file))
+        if self.field:
+            where.append(f"field '{self.field}'")
+        prefix = ": ".join(where)
+        return f"{prefix}: {self.message}" if prefix else self.message
+
+
+class SolverError(Exception):
+    """The solver could not continue (Newton failed after all step cuts, or a NaN appeared).
+
+    Carries the time it reached so that the message says where it stopped; never leaves a
+    silent NaN in a result.
+    """
+
+    def __init__(self, message: str, *, time: float | None = None):
+        self.time = time
+        super().__init__(message)

@@ -1,0 +1,337 @@
+"""Time integration of M ü + f_int(u, u̇, t) = f_ext + A λ, Aᵀu = b(t).
+
+Two integrators see the same model:
+
+``implicit`` (default)
+    Variable-step BDF2 (BDF1 on the first step) with Newton on the consistent tangent and
+    a sparse LU of the bordered system [[K, A], [Aᵀ, 0]]. Quasi-static (viscosity only,
+    the part follows its stimulus) or dynamic (``inertia``: the same difference formula
+    applied to velocity). Steps adapt to a local-error estimate (the distance between the
+    converged solution and its polynomial predictor) and are cut back when Newton fails.
+    Output times are interpolated with the step's quadratic, so they never limit the step.
+``paper``
+    The paper's eq. 10: lumped mass, Lagrange multipliers with Baumgarte stabilisation
+    C = b̈ − 2α(Aᵀv − ḃ) − α²(Aᵀu − b), integrated by explicit adaptive RK23
+    (Bogacki–Shampine, as MATLAB's ode23) with RelTol 1e-3 and AbsTol 1e-6. Held by
+    stability to steps of the order of the wave transit time of one element, so it is the
+    reference for small or time-scaled problems.
+"""
+
+from __future__ import annotations
+
+import time as _time
+
+import numpy as np
+import scipy.sparse as sp
+import scipy.sparse.linalg as spla
+from scipy.integrate import RK23
+
+from ..errors import SolverError, UserError
+from ..results import Result
+from .assembly import Pattern
+
+
+def integrate(model, times: np.ndarray, options, progress=None) -> Result:
+    if times.ndim != 1 or times.size < 1 or np.any(np.diff(times) <= 0):
+        raise UserError("output times must be a non-empty, increasing list")
+    model.check()
+    if options.integrator == "implicit":
+        return _implicit(model, times, options, progress)
+    if options.integrator == "paper":
+        return _paper(model, times, options, progress)
+    raise UserError(f"unknown integrator {options.integrator!r}; allowed: implicit, paper")
+
+
+def _result(model, times, U, stats, options, reactions=None) -> Result:
+    X = model.mesh.X
+    positions = X[None] + U.reshape(len(times), *X.shape)
+    if not np.all(np.isfinite(positions)):
+        raise SolverError("the solution contains NaN or infinite values", time=float(times[-1]))
+    return Result(times=times, positions=positions, model=model, stats=stats,
+                  integrator=options.integrator, reactions=reactions)
+
+
+# --- implicit ---------------------------------------------------------------------------
+
+def _bdf(order: int, dt: float, dt_prev: float) -> tuple[float, float, float]:
+    """Variable-step BDF coefficients: ẏ_{n+1} ≈ a0 y_{n+1} + a1 y_n + a2 y_{n−1}."""
+    if order == 1:
+        return 1.0 / dt, -1.0 / dt, 0.0
+    w = dt / dt_prev
+    return (1 + 2 * w) / ((1 + w) * dt), -(1 + w) / dt, w * w / ((1 + w) * dt)
+
+
+class _Implicit:
+    """State and one time step of the implicit integrator.
+
+    Fixed and prescribed dofs are eliminated (their values are set, their rows dropped),
+    ties are kept as Lagrange-multiplier rows. Without ties the matrix is symmetric and
+    SuperLU runs in symmetric mode on a minimum-degree ordering of K + Kᵀ.
+    """
+
+    def __init__(self, model, options):
+        self.model = model
+        self.opt = options
+        self.dim = model.mesh.dim
+        self.ndof = model.mesh.n_dofs
+        cons = model.constraints
+        self.auto_support = (not cons.groups) and not options.inertia
+        if self.auto_support:
+            cons = model.rigid_body_supports()
+        self.cons = cons
+        self.prescribed = cons.subset(ties=False)
+        self.ties = cons.subset(ties=True)
+        self.p_dofs = np.concatenate([g.dofs.ravel() for g in self.prescribed.groups]) \
+            if self.prescribed.groups else np.zeros(0, np.int64)
+        self.free = np.setdiff1d(np.arange(self.ndof), self.p_dofs)
+        gmap = np.full(self.ndof, -1, dtype=np.int64)
+        gmap[self.free] = np.arange(self.free.size)
+        A = self.ties.matrix(self.ndof)
+        if A.shape[1] and np.any(gmap[A.tocoo().row] < 0):
+            raise UserError("a tie involves a fixed or prescribed dof; tie free dofs only")
+        self.A = sp.csr_matrix(A[self.free]) if A.shape[1] else None
+        self.ncon = A.shape[1]
+        self.pattern = Pattern(gmap[model.edofs], self.free.size, self.A)
+        self.lu_options = ({} if self.ncon else
+                           dict(permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
+                                options=dict(SymmetricMode=True)))
+        self.inertia = options.inertia
+        if self.inertia:
+            self.M = model.mass_matrix()
+            self.mass_map = self.pattern.map_matrix(self.M[self.free][:, self.free])
+        self.L = model.characteristic_length()
+        self.stats = dict(steps=0, rejected_error=0, rejected_newton=0, newton_iterations=0,
+                          factorizations=0, auto_support=self.auto_support)
+
+    def solve_step(self, t, dt, order, hist, tol):
+        """Newton for the state at time t; ``hist`` holds the previous states. Returns
+        (u, lam, eve, zz, v, reaction, iterations) or None when Newton fails."""
+        m = self.model
+        a0, a1, a2 = _bdf(order, dt, hist["dt_prev"])
+        st = m.material_state(t)
+        h_eve = a1 * hist["eve"][0] + a2 * hist["eve"][1]
+        h_zz = a1 * hist["zz"][0] + a2 * hist["zz"][1]
+        zz_rate = a0 * st.zz + h_zz
+        scale = 1.0 + st.tau * a0
+        lam_t, mu_t = st.lam * scale, st.mu * scale
+        f_ext = m.external_force(t)
+        u = hist["u_pred"].copy()
+        u[self.p_dofs] = self.prescribed.rhs(t)
+        lam = hist["lam"].copy()
+        if self.inertia:
+            h_u = a1 * hist["u"][0] + a2 * hist["u"][1]
+            h_v = a1 * hist["v"][0] + a2 * hist["v"][1]
+        free = self.free
+        for it in range(1, self.opt.max_newton + 1):
+            F, E = m.kinematics(u.reshape(-1, self.dim))
+            eve = E - st.e4[:, None]
+            S = m.stress(st, E, a0 * eve + h_eve, zz_rate)
+            R = m.internal_force(F, S) - f_ext
+            extra = None
+            if self.inertia:
+                v = a0 * u + h_u
+                R += self.M @ (a0 * v + h_v)
+                extra = (self.mass_map[0], self.mass_map[1] * a0 * a0)
+            Rf = R[free]
+            if self.ncon:
+                Rf = Rf + self.A @ lam
+                rhs = -np.concatenate([Rf, self.A.T @ u[free]])
+            else:
+                rhs = -Rf
+            if not np.all(np.isfinite(rhs)):
+                return None
+            K = self.pattern.fill(m.tangent_blocks(F, S, lam_t, mu_t), extra)
+            try:
+                delta = spla.splu(K, **self.lu_options).solve(rhs)
+            except RuntimeError:          # exactly singular: treat as a failed step
+                return None
+            self.stats["factorizations"] += 1
+            if not np.all(np.isfinite(delta)):
+                return None
+            du = delta[:free.size]
+            u[free] += du
+            lam += delta[free.size:]
+            step = np.max(np.abs(du)) if du.size else 0.0
+            if step > 0.5 * self.L:       # diverging: a wild update, cut the step
+                return None
+            if step <= tol:
+                F, E = m.kinematics(u.reshape(-1, self.dim))
+                eve = E - st.e4[:, None]
+                v = a0 * u + h_u if self.inertia else None
+                reaction = np.zeros(self.ndof)
+                reaction[self.p_dofs] = -R[self.p_dofs]
+                return u, lam, eve, st.zz.copy(), v, reaction, it
+        return None
+
+
+def _implicit(model, times, opt, progress):
+    wall0 = _time.perf_counter()
+    solver = _Implicit(model, opt)
+    ndof, nel = solver.ndof, model.mesh.n_elements
+    t0, t_end = float(times[0]), float(times[-1])
+    st0 = model.material_state(t0)
+    nq = model.geometry.wdet.shape[1]
+    F0, E0 = model.kinematics(np.zeros((model.mesh.n_nodes, solver.dim)))
+    eve0 = E0 - st0.e4[:, None]
+    span = max(t_end - t0, 1e-12)
+    dt = opt.dt_initial or span * 1e-4
+    dt_max = opt.dt_max or span / 4.0
+    atol = opt.atol if opt.atol is not None else 1e-6
+
+    # history: newest first
+    us = [np.zeros(ndof), np.zeros(ndof), np.zeros(ndof)]
+    ts = [t0, t0, t0]
+    vs = [np.zeros(ndof), np.zeros(ndof)]
+    eves = [eve0, eve0.copy()]
+    zzs = [st0.zz.copy(), st0.zz.copy()]
+    lam = np.zeros(solver.ncon)
+    reaction = np.zeros(ndof)
+    U = np.zeros((len(times), ndof))
+    out = 1
+    n_acc = 0
+    t = t0
+    dt_prev = dt
+    if len(times) == 1:
+        return _result(model, times, U, dict(solver.stats, wall_time_s=0.0), opt)
+    while t < t_end - 1e-12 * span:
+        if solver.stats["steps"] + solver.stats["rejected_error"] + \
+                solver.stats["rejected_newton"] > opt.max_steps:
+            raise SolverError(f"more than {opt.max_steps} steps; stopped at t = {t:.6g} s",
+                              time=t)
+        dt = min(dt, dt_max, t_end - t)
+        if t + dt > t_end - 1e-9 * span:
+            dt = t_end - t
+        order = 1 if n_acc == 0 else 2
+        # predictor: polynomial through the accepted history
+        if n_acc == 0:
+            u_pred = us[0].copy()
+        elif n_acc == 1:
+            u_pred = us[0] + (us[0] - us[1]) * dt / (ts[0] - ts[1])
+        else:
+            u_pred = _quadratic(ts, us, t + dt)
+        hist = dict(dt_prev=dt_prev, eve=eves, zz=zzs, u=us, v=vs, u_pred=u_pred, lam=lam)
+        scale = atol * solver.L + opt.rtol * np.max(np.abs(us[0]))
+        # Newton stops well inside the step's error budget (quadratic convergence makes
+        # the remaining error ~ the square of the last update)
+        sol = solver.solve_step(t + dt, dt, order, hist, tol=max(1e-10 * solver.L, 1e-3 * scale))
+        if sol is None:
+            solver.stats["rejected_newton"] += 1
+            dt *= 0.25
+            if dt < 1e-10 * span:
+                raise SolverError(
+                    f"Newton did not converge after step cuts at t = {t:.6g} s "
+                    f"(reached {100 * (t - t0) / span:.1f}% of the run; step {dt:.3g} s)",
+                    time=t)
+            continue
+        u, lam_new, eve, zz, v, reaction, iters = sol
+        solver.stats["newton_iterations"] += iters
+        # local error: distance to the predictor, scaled to the method's error constant
+        if n_acc >= 1:
+            # BDF2 with a quadratic predictor: LTE ≈ 2/11 (u − u_pred) at constant steps;
+            # BDF1 with a linear one: ½. The scale is global (a displacement field has
+            # components that cross zero; per-component relative error would be meaningless)
+            c = 2.0 / 11.0 if order == 2 else 0.5
+            scale = atol * solver.L + opt.rtol * max(np.max(np.abs(u)), np.max(np.abs(us[0])))
+            err = c * np.max(np.abs(u - u_pred)) / scale
+        else:
+            err = 0.0
+        if err > 1.0:
+            solver.stats["rejected_error"] += 1
+            dt *= max(0.2, 0.9 * err ** (-1.0 / (order + 1)))
+            continue
+        # accept
+        t_new = t + dt
+        while out < len(times) and times[out] <= t_new + 1e-12 * span:
+            if n_acc == 0:
+                w = (times[out] - t) / dt
+                U[out] = (1 - w) * us[0] + w * u
+            else:
+                U[out] = _quadratic([t_new, ts[0], ts[1]], [u, us[0], us[1]], times[out])
+            if times[out] >= t_new - 1e-12 * span:
+                U[out] = u
+            out += 1
+        us = [u, us[0], us[1]]
+        ts = [t_new, ts[0], ts[1]]
+        eves = [eve, eves[0]]
+        zzs = [zz, zzs[0]]
+        if v is not None:
+            vs = [v, vs[0]]
+        lam = lam_new
+        dt_prev = dt
+        t = t_new
+        n_acc += 1
+        solver.stats["steps"] += 1
+        if progress is not None:
+            progress(t, t_end)
+        factor = 4.0 if err == 0.0 else min(4.0, max(0.2, 0.9 * err ** (-1.0 / (order + 1))))
+        dt = dt * factor
+    stats = dict(solver.stats, wall_time_s=_time.perf_counter() - wall0)
+    return _result(model, times, U, stats, opt, reaction)
+
+
+def _quadratic(ts, ys, t):
+    """Lagrange quadratic through (ts[k], ys[k]), k = 0..2, evaluated at t."""
+    t0, t1, t2 = ts[0], ts[1], ts[2]
+    l0 = (t - t1) * (t - t2) / ((t0 - t1) * (t0 - t2))
+    l1 = (t - t0) * (t - t2) / ((t1 - t0) * (t1 - t2))
+    l2 = (t - t0) * (t - t1) / ((t2 - t0) * (t2 - t1))
+    return l0 * ys[0] + l1 * ys[1] + l2 * ys[2]
+
+
+# --- paper: explicit RK23 with Baumgarte-stabilised multipliers -------------------------
+
+def _paper(model, times, opt, progress):
+    wall0 = _time.perf_counter()
+    ndof = model.mesh.n_dofs
+    dim = model.mesh.dim
+    minv = 1.0 / model.mass_matrix(lumped=True).diagonal()
+    cons = model.constraints
+    A = cons.matrix(ndof)
+    ncon = A.shape[1]
+    alpha = opt.baumgarte_alpha
+    if ncon:
+        AtMinvA = spla.splu(sp.csc_matrix(A.T @ sp.diags(minv) @ A))
+    t_end = float(times[-1])
+    counter = {"nfev": 0}
+
+    def rhs(t, y):
+        counter["nfev"] += 1
+        u, v = y[:ndof], y[ndof:]
+        st = model.material_state(t)
+        F, E = model.kinematics(u.reshape(-1, dim))
+        Edot = model.strain_rate(F, v.reshape(-1, dim))
+        S = model.stress(st, E, Edot - st.e4_rate[:, None], st.zz_rate)
+        f = model.external_force(t, lumped=True) - model.internal_force(F, S)
+        if ncon:
+            b, db = cons.rhs(t), cons.rhs_rate(t)
+            C = -2.0 * alpha * (A.T @ v - db) - alpha * alpha * (A.T @ u - b)
+            lam = AtMinvA.solve(C - A.T @ (minv * f))
+            f = f + A @ lam
+        if progress is not None:
+            progress(min(t, t_end), t_end)
+        return np.concatenate([v, minv * f])
+
+    t0 = float(times[0])
+    rk = RK23(rhs, t0, np.zeros(2 * ndof), t_end, rtol=opt.rtol,
+              atol=opt.atol if opt.atol is not None else 1e-6,
+              first_step=opt.dt_initial, max_step=opt.dt_max or np.inf)
+    Y = np.zeros((len(times), 2 * ndof))
+    out, steps = 1, 0
+    while rk.status == "running":
+        if steps >= opt.max_steps:
+            raise SolverError(f"RK23 needed more than {opt.max_steps} steps; stopped at "
+                              f"t = {rk.t:.6g} s (use a time-scaled problem or the implicit "
+                              "integrator)", time=float(rk.t))
+        message = rk.step()
+        if rk.status == "failed":
+            raise SolverError(f"RK23 failed at t = {rk.t:.6g} s: {message}", time=float(rk.t))
+        steps += 1
+        if out < len(times) and times[out] <= rk.t:
+            dense = rk.dense_output()
+            while out < len(times) and times[out] <= rk.t:
+                Y[out] = dense(times[out])
+                out += 1
+    U = Y[:, :ndof]
+    stats = dict(steps=steps, rhs_evaluations=counter["nfev"], newton_iterations=0,
+                 wall_time_s=_time.perf_counter() - wall0)
+    return _result(model, times, U, stats, opt)

@@ -1,0 +1,144 @@
+"""The numba kernels: the only place with ``@njit``.
+
+Each kernel is small and pure: arrays and scalars in, a preallocated array filled. They
+are written once for every element family and dimension; the element enters only through
+the shape-function gradients ``dNdX`` (nel, nq, nen, dim) and the weights ``wdet``
+(nel, nq). Total Lagrangian throughout: F = I + ∂u/∂X, E = ½(FᵀF − I), nodal forces
+f = ∫ F S ∇N dV with S the second Piola–Kirchhoff stress.
+
+:mod:`tests.fe.test_kernels` checks every kernel against a slow NumPy reference.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+
+@njit(cache=True)
+def deformation(u, conn, dNdX, F, E):
+    """Fill F and the Green strain E (nel, nq, dim, dim) from nodal displacements u (nn, dim)."""
+    nel, nq, nen, dim = dNdX.shape
+    for e in range(nel):
+        for q in range(nq):
+            for i in range(dim):
+                for J in range(dim):
+                    F[e, q, i, J] = 1.0 if i == J else 0.0
+            for a in range(nen):
+                n = conn[e, a]
+                for i in range(dim):
+                    ui = u[n, i]
+                    for J in range(dim):
+                        F[e, q, i, J] += ui * dNdX[e, q, a, J]
+            for I in range(dim):
+                for J in range(dim):
+                    s = 0.0
+                    for k in range(dim):
+                        s += F[e, q, k, I] * F[e, q, k, J]
+                    E[e, q, I, J] = 0.5 * (s - (1.0 if I == J else 0.0))
+
+
+@njit(cache=True)
+def green_strain_rate(v, conn, dNdX, F, Edot):
+    """Ė = sym(Fᵀ Ḟ) with Ḟ = ∂v/∂X: the exact rate the explicit integrator needs."""
+    nel, nq, nen, dim = dNdX.shape
+    Fdot = np.zeros((dim, dim))
+    for e in range(nel):
+        for q in range(nq):
+            Fdot[:, :] = 0.0
+            for a in range(nen):
+                n = conn[e, a]
+                for i in range(dim):
+                    for J in range(dim):
+                        Fdot[i, J] += v[n, i] * dNdX[e, q, a, J]
+            for I in range(dim):
+                for J in range(dim):
+                    s = 0.0
+                    for k in range(dim):
+                        s += F[e, q, k, I] * Fdot[k, J] + Fdot[k, I] * F[e, q, k, J]
+                    Edot[e, q, I, J] = 0.5 * s
+
+
+@njit(cache=True)
+def internal_force(F, S, conn, dNdX, wdet, f):
+    """Assemble f (nn, dim) += ∫ F S ∇N dV into a zeroed array."""
+    nel, nq, nen, dim = dNdX.shape
+    P = np.zeros((dim, dim))
+    for e in range(nel):
+        for q in range(nq):
+            w = wdet[e, q]
+            for i in range(dim):
+                for J in range(dim):
+                    s = 0.0
+                    for K in range(dim):
+                        s += F[e, q, i, K] * S[e, q, K, J]
+                    P[i, J] = s * w
+            for a in range(nen):
+                n = conn[e, a]
+                for i in range(dim):
+                    s = 0.0
+                    for J in range(dim):
+                        s += P[i, J] * dNdX[e, q, a, J]
+                    f[n, i] += s
+
+
+@njit(cache=True)
+def tangent_blocks(F, S, dNdX, wdet, lam, mu, Ke):
+    """Element tangents Ke (nel, nen·dim, nen·dim) for an isotropic St. Venant–Kirchhoff
+    law with effective Lamé constants lam, mu (nel,) (viscosity folds in as a factor).
+
+    With g_a = ∇N_a and b_a = F g_a the material part is
+    λ b_a⊗b_b + μ[(FFᵀ)(g_a·g_b) + b_b⊗b_a], the geometric part (g_aᵀ S g_b) I.
+    Dof order inside an element: node-major, (a, i) → a·dim + i.
+    """
+    nel, nq, nen, dim = dNdX.shape
+    b = np.zeros((nen, dim))
+    FFt = np.zeros((dim, dim))
+    Sg = np.zeros((nen, dim))
+    for e in range(nel):
+        Ke[e, :, :] = 0.0
+        for q in range(nq):
+            w = wdet[e, q]
+            la = lam[e] * w
+            m = mu[e] * w
+            for a in range(nen):
+                for i in range(dim):
+                    s = 0.0
+                    t = 0.0
+                    for J in range(dim):
+                        s += F[e, q, i, J] * dNdX[e, q, a, J]
+                        t += S[e, q, i, J] * dNdX[e, q, a, J]
+                    b[a, i] = s
+                    Sg[a, i] = t
+            for i in range(dim):
+                for k in range(dim):
+                    s = 0.0
+                    for J in range(dim):
+                        s += F[e, q, i, J] * F[e, q, k, J]
+                    FFt[i, k] = s
+            for a in range(nen):
+                for c in range(nen):
+                    gg = 0.0
+                    geo = 0.0
+                    for J in range(dim):
+                        gg += dNdX[e, q, a, J] * dNdX[e, q, c, J]
+                        geo += dNdX[e, q, a, J] * Sg[c, J]
+                    for i in range(dim):
+                        r = a * dim + i
+                        for k in range(dim):
+                            val = la * b[a, i] * b[c, k] + m * (FFt[i, k] * gg + b[c, i] * b[a, k])
+                            if i == k:
+                                val += geo * w
+                            Ke[e, r, c * dim + k] += val
+
+
+@njit(cache=True)
+def scatter_add(values, index, out):
+    """out[index[j]] += values[j] over flattened element matrices; index −1 is skipped
+    (an eliminated dof)."""
+    out[:] = 0.0
+    flat = values.ravel()
+    for j in range(flat.size):
+        k = index[j]
+        if k >= 0:
+            out[k] += flat[j]

@@ -1,0 +1,40 @@
+"""Every extension point of fourdp, in one file. Plugin authors implement these.
+
+A plugin is any module or object with functions decorated ``@fourdp.hookimpl`` and named
+after a hook below. Hooks are grouped by the phase in which they are called. Each
+``register`` hook returns classes; fourdp collects them into a registry that rejects
+duplicate names and lists the choices when a name is unknown (``studyctl plugins``).
+Hooks take keyword arguments only, so more context can be added later without breaking
+existing plugins.
+"""
+
+from __future__ import annotations
+
+import pluggy
+
+hookspec = pluggy.HookspecMarker("fourdp")
+hookimpl = pluggy.HookimplMarker("fourdp")
+
+
+# --- model building ---------------------------------------------------------------------
+
+@hookspec
+def fourdp_register_materials() -> list[type]:
+    """Return material classes (subclasses of :class:`fourdp.Material`).
+
+    Each class has a unique ``kind`` (the name used as ``model = "..."`` in a model
+    file), builds itself from its TOML table with ``from_table`` and supplies its elastic
+    moduli, viscosity, density and its stimulus strain history u_i(t) along its local axes.
+    """
+
+
+# --- measuring the result ---------------------------------------------------------------
+
+@hookspec
+def fourdp_register_metrics() -> list[type]:
+    """Return shape-metric classes (subclasses of :class:`fourdp.Metric`).
+
+    A metric turns nodal positions of a deformed model into one number (a chord length,
+    an angle, a displacement) with a unit; ``name`` is how model and design files refer
+    to it.
+    """

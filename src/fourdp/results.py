@@ -1,0 +1,110 @@
+"""The result of one forward simulation, as arrays, as xarray and as an HDF5 file."""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import h5py
+import numpy as np
+import xarray as xr
+
+from . import schema
+from .errors import UserError
+
+
+@dataclass
+class Result:
+    """Nodal positions over time plus solver statistics.
+
+    ``positions`` (nt, nn, dim) in mm at ``times`` (s); ``stats`` counts steps, Newton
+    iterations and wall time; ``reactions`` (ndof,) are constraint forces (N) at the end.
+    """
+
+    times: np.ndarray
+    positions: np.ndarray
+    model: object
+    stats: dict
+    integrator: str
+    reactions: np.ndarray | None = None
+    attrs: dict = field(default_factory=dict)
+
+    @property
+    def final(self) -> np.ndarray:
+        return self.positions[-1]
+
+    @property
+    def displacements(self) -> np.ndarray:
+        return self.positions - self.model.mesh.X[None]
+
+    def to_xarray(self) -> xr.Dataset:
+        """Dataset with dims (time, node, axis); units and long names in attrs."""
+        mesh = self.model.mesh
+        data = {
+            "position": self.positions,
+            "displacement": self.displacements,
+            "reference_position": mesh.X,
+            "connectivity": mesh.conn,
+            "element_material": self.model.element_material,
+        }
+        if self.reactions is not None:
+            data["reaction"] = self.reactions.reshape(mesh.X.shape)
+        return _dataset(data, self.times, mesh.dim, self._attrs())
+
+    def _attrs(self) -> dict:
+        from . import __version__
+        mesh = self.model.mesh
+        return {
+            "model": self.model.name,
+            "integrator": self.integrator,
+            "element": mesh.family.name,
+            "materials": json.dumps([m.describe() | {"name": m.name}
+                                     for m in self.model.materials]),
+            "stats": json.dumps(self.stats),
+            "fourdp_version": __version__,
+            "units": "mm, s, N, MPa",
+            **self.attrs,
+        }
+
+    def write(self, path: str | Path) -> Path:
+        """Write an HDF5 file that :func:`open_result` reads back as the same Dataset."""
+        path = Path(path)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        ds = self.to_xarray()
+        with h5py.File(path, "w") as f:
+            for k, v in ds.attrs.items():
+                f.attrs[k] = v
+            f.create_dataset("time", data=ds["time"].values).attrs.update(schema.attrs("time"))
+            for name, var in ds.data_vars.items():
+                d = f.create_dataset(name, data=var.values, compression="gzip",
+                                     compression_opts=1)
+                d.attrs.update(schema.attrs(name))
+                d.attrs["dims"] = json.dumps(list(var.dims))
+        return path
+
+
+def _dataset(data: dict, times: np.ndarray, dim: int, attrs: dict) -> xr.Dataset:
+    variables = {}
+    for name, values in data.items():
+        variables[name] = xr.Variable(schema.dims(name), np.asarray(values),
+                                      attrs=schema.attrs(name))
+    coords = {"time": xr.Variable(("time",), np.asarray(times), attrs=schema.attrs("time")),
+              "axis": list(schema.AXIS_NAMES[:dim])}
+    return xr.Dataset(variables, coords=coords, attrs=attrs)
+
+
+def open_result(path: str | Path) -> xr.Dataset:
+    """Read a result file written by :meth:`Result.write` into an xarray Dataset."""
+    path = Path(path)
+    if not path.exists():
+        raise UserError("file not found", file=str(path))
+    try:
+        with h5py.File(path, "r") as f:
+            attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
+            times = f["time"][()]
+            data = {name: f[name][()] for name in f if name != "time"}
+    except OSError as exc:
+        raise UserError(f"not a fourdp result file ({exc})", file=str(path)) from None
+    dim = data["reference_position"].shape[1]
+    return _dataset(data, times, dim, attrs)
