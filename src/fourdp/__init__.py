@@ -1,19 +1,20 @@
 """fourdp: inverse design of 4D-printed structures.
 
-The workflow in five lines — mesh, materials, constraints, simulate, metric:
+The workflow — mesh, materials, constraints, simulate, metric — in a few lines (this is a
+tested doctest): a 20 mm strip of hydrogel (top) on TPU (bottom) whose gel swells by 5%.
 
 >>> import numpy as np, fourdp
 >>> mesh = fourdp.strip_mesh(20.0, [("tpu", 1.0), ("gel", 1.0)], nodes=(11, 5))
 >>> model = fourdp.Model(mesh)
 >>> class Gel(fourdp.Material):
-...     def stimulus_strain(self, t):
-...         return np.array([0.01, 0.01, 0.0]) * min(t, 1.0)
+...     def stimulus_strain(self, t):            # measured free strain u_i(t)
+...         return np.full(3, 0.05 * min(t, 1.0))
 >>> model.set_subregion("tpu", fourdp.Material("tpu", E=12.0, nu=0.3))
 >>> model.set_subregion("gel", Gel("gel", E=0.3, nu=0.45, viscosity=0.003))
 >>> result = model.simulate(times=[0.0, 1.0])
->>> tip_rise = result.final[mesh.node_sets["right_bottom"][0], 1] - 0.0
->>> bool(tip_rise < 0)   # the passive TPU is on the bottom: the strip curls downwards... or up?
-True
+>>> chord = fourdp.plugin_manager().metrics.get("chord_length")()
+>>> round(chord.final(result.positions, model), 2)   # mm: the strip lengthens and curls
+20.15
 """
 
 from .errors import SolverError, UserError

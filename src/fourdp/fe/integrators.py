@@ -122,6 +122,7 @@ class _Implicit:
             h_u = a1 * hist["u"][0] + a2 * hist["u"][1]
             h_v = a1 * hist["v"][0] + a2 * hist["v"][1]
         free = self.free
+        prev_step = np.inf
         for it in range(1, self.opt.max_newton + 1):
             F, E = m.kinematics(u.reshape(-1, self.dim))
             eve = E - st.e4[:, None]
@@ -154,7 +155,11 @@ class _Implicit:
             step = np.max(np.abs(du)) if du.size else 0.0
             if step > 0.5 * self.L:       # diverging: a wild update, cut the step
                 return None
-            if step <= tol:
+            # stop when the update, or the error it leaves (θ/(1−θ)·|du| with the observed
+            # contraction θ, Hairer & Wanner IV.8), is inside the tolerance
+            theta = step / prev_step
+            prev_step = step
+            if step <= tol or (it > 1 and theta < 0.5 and theta / (1.0 - theta) * step <= tol):
                 F, E = m.kinematics(u.reshape(-1, self.dim))
                 eve = E - st.e4[:, None]
                 v = a0 * u + h_u if self.inertia else None
@@ -174,7 +179,7 @@ def _implicit(model, times, opt, progress):
     F0, E0 = model.kinematics(np.zeros((model.mesh.n_nodes, solver.dim)))
     eve0 = E0 - st0.e4[:, None]
     span = max(t_end - t0, 1e-12)
-    dt = opt.dt_initial or span * 1e-4
+    dt = opt.dt_initial or span * 3e-4
     dt_max = opt.dt_max or span / 4.0
     atol = opt.atol if opt.atol is not None else 1e-6
 

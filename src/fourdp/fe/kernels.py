@@ -89,47 +89,61 @@ def tangent_blocks(F, S, dNdX, wdet, lam, mu, Ke):
 
     With g_a = ∇N_a and b_a = F g_a the material part is
     λ b_a⊗b_b + μ[(FFᵀ)(g_a·g_b) + b_b⊗b_a], the geometric part (g_aᵀ S g_b) I.
-    Dof order inside an element: node-major, (a, i) → a·dim + i.
+    Dof order inside an element: node-major, (a, i) → a·dim + i. The tangent is
+    symmetric, so only blocks c ≥ a are summed (in a local buffer) and then mirrored.
     """
     nel, nq, nen, dim = dNdX.shape
+    n = nen * dim
     b = np.zeros((nen, dim))
     FFt = np.zeros((dim, dim))
     Sg = np.zeros((nen, dim))
+    K = np.zeros((n, n))
     for e in range(nel):
-        Ke[e, :, :] = 0.0
+        K[:, :] = 0.0
         for q in range(nq):
             w = wdet[e, q]
             la = lam[e] * w
             m = mu[e] * w
+            g = dNdX[e, q]
+            Fq = F[e, q]
+            Sq = S[e, q]
             for a in range(nen):
                 for i in range(dim):
                     s = 0.0
                     t = 0.0
                     for J in range(dim):
-                        s += F[e, q, i, J] * dNdX[e, q, a, J]
-                        t += S[e, q, i, J] * dNdX[e, q, a, J]
+                        s += Fq[i, J] * g[a, J]
+                        t += Sq[i, J] * g[a, J]
                     b[a, i] = s
                     Sg[a, i] = t
             for i in range(dim):
                 for k in range(dim):
                     s = 0.0
                     for J in range(dim):
-                        s += F[e, q, i, J] * F[e, q, k, J]
-                    FFt[i, k] = s
+                        s += Fq[i, J] * Fq[k, J]
+                    FFt[i, k] = s * m
             for a in range(nen):
-                for c in range(nen):
+                for c in range(a, nen):
                     gg = 0.0
                     geo = 0.0
                     for J in range(dim):
-                        gg += dNdX[e, q, a, J] * dNdX[e, q, c, J]
-                        geo += dNdX[e, q, a, J] * Sg[c, J]
+                        gg += g[a, J] * g[c, J]
+                        geo += g[a, J] * Sg[c, J]
+                    geo *= w
                     for i in range(dim):
+                        lbi = la * b[a, i]
+                        mbi = m * b[c, i]
                         r = a * dim + i
                         for k in range(dim):
-                            val = la * b[a, i] * b[c, k] + m * (FFt[i, k] * gg + b[c, i] * b[a, k])
-                            if i == k:
-                                val += geo * w
-                            Ke[e, r, c * dim + k] += val
+                            K[r, c * dim + k] += lbi * b[c, k] + FFt[i, k] * gg + mbi * b[a, k]
+                        K[r, c * dim + i] += geo
+        for a in range(nen):
+            for c in range(a, nen):
+                for i in range(dim):
+                    for k in range(dim):
+                        v = K[a * dim + i, c * dim + k]
+                        Ke[e, a * dim + i, c * dim + k] = v
+                        Ke[e, c * dim + k, a * dim + i] = v
 
 
 @njit(cache=True)
