@@ -50,24 +50,33 @@ class Table:
         return f"{self.prefix}.{key}" if self.prefix else key
 
     def line_of(self, key: str) -> int | None:
-        """Best-effort line number of ``key`` (tomllib keeps none): first ``key =`` after
-        the table's header."""
+        """Best-effort line number of ``key`` (tomllib keeps none).
+
+        Searches the table's own section: from its header (the n-th ``[[a.b]]`` for
+        ``a.b[n]``) to the next header. A table written inline (``x = { ... }`` or inside
+        an inline array) has no header: then the line that assigns it is the answer.
+        """
         if not self.text:
             return None
         lines = self.text.splitlines()
-        start = 0
+        start, end = 0, len(lines)
         if self.prefix:
-            head = self.prefix.split("[")[0]
-            pattern = re.compile(r"^\s*\[\[?\s*" + re.escape(head) + r"\s*\]\]?\s*$")
-            for i, line in enumerate(lines):
-                if pattern.match(line):
-                    start = i
-                    break
-        key_pattern = re.compile(r"^\s*" + re.escape(key) + r"\s*=")
-        for i in range(start, len(lines)):
-            if key_pattern.match(lines[i]):
-                return i + 1
-        return None
+            m = re.match(r"^(.*?)(?:\[(\d+)\])?$", self.prefix)
+            head, index = m.group(1), int(m.group(2) or 0)
+            head_re = re.compile(r"^\s*\[\[?\s*" + re.escape(re.sub(r"\[\d+\]", "", head))
+                                 + r"\s*\]\]?\s*(#.*)?$")
+            hits = [i for i, line in enumerate(lines) if head_re.match(line)]
+            if len(hits) <= index:
+                owner = re.sub(r"\[\d+\]", "", head).rsplit(".", 1)[-1]
+                assign = re.compile(r"^\s*" + re.escape(owner) + r"\s*=")
+                return next((i + 1 for i, line in enumerate(lines) if assign.match(line)), None)
+            start = hits[index] + 1
+        for j in range(start, len(lines)):
+            if lines[j].lstrip().startswith("["):
+                end = j
+                break
+        key_pattern = re.compile(r"^\s*\"?" + re.escape(key) + r"\"?\s*=")
+        return next((i + 1 for i in range(start, end) if key_pattern.match(lines[i])), None)
 
     def error(self, key: str | None, message: str) -> UserError:
         field = self.path(key) if key is not None else (self.prefix or None)

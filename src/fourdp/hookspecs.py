@@ -38,3 +38,17 @@ def fourdp_register_metrics() -> list[type]:
     an angle, a displacement) with a unit; ``name`` is how model and design files refer
     to it.
     """
+
+
+# --- inverse design ---------------------------------------------------------------------
+
+@hookspec
+def fourdp_register_optimizers() -> list[type]:
+    """Return optimiser classes (subclasses of :class:`fourdp.Optimizer`).
+
+    An optimiser drives a :class:`fourdp.design.DesignProblem`: it asks for the
+    objective J(x) = ‖D_pred(x) − D_target‖² (or the signed residual, for root finding)
+    at design points inside the bounds, and returns the best design it found. Every
+    evaluation is one forward simulation, recorded by the problem, so the optimiser
+    need not count or log anything itself.
+    """

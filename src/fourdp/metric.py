@@ -19,8 +19,23 @@ class Metric:
     unit: ClassVar[str] = ""
     description: ClassVar[str] = ""
 
+    @classmethod
+    def from_table(cls, table) -> "Metric":
+        """Build from the metric's options table (``[design.metric]``); none by default."""
+        if table is not None:
+            table.finish()
+        return cls()
+
     def evaluate(self, positions: np.ndarray, model) -> np.ndarray:
         raise NotImplementedError
+
+    def evaluate_signed(self, positions: np.ndarray, model) -> np.ndarray:
+        """The metric with its natural sign, where it has one (root finding uses it).
+
+        A chord length is ≥ 0, but the chord of a strip curling past a closed ring points
+        backwards: a signed chord crosses zero there instead of touching it.
+        """
+        return self.evaluate(positions, model)
 
     def final(self, positions: np.ndarray, model) -> float:
         """The metric of the last frame (what an inverse design compares with its target)."""

@@ -64,6 +64,7 @@ class Plugins:
         self.pm = pm
         self.materials = self._collect("material", "kind", pm.hook.fourdp_register_materials)
         self.metrics = self._collect("metric", "name", pm.hook.fourdp_register_metrics)
+        self.optimizers = self._collect("optimizer", "name", pm.hook.fourdp_register_optimizers)
 
     def _collect(self, kind: str, key: str, hook) -> Registry:
         reg = Registry(kind, key)

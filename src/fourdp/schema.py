@@ -15,6 +15,15 @@ VARIABLES: dict[str, tuple[tuple[str, ...], str, str]] = {
     "connectivity": (("element", "local_node"), "1", "element node indices"),
     "element_material": (("element",), "1", "index into the material list"),
     "reaction": (("node", "axis"), "N", "constraint reaction at the final time"),
+    # one row per forward simulation of an inverse design (Algorithm 1)
+    "design_value": (("iteration", "variable"), "", "design variable values (units per variable)"),
+    "metric": (("iteration",), "", "predicted shape metric D_pred (unit in the metric attr)"),
+    "objective": (("iteration",), "", "J = (D_pred − D_target)², metric unit squared"),
+    "wall_time": (("iteration",), "s", "wall time of the forward simulation"),
+    "steps": (("iteration",), "1", "time steps of the forward simulation"),
+    "newton_iterations": (("iteration",), "1", "Newton iterations of the forward simulation"),
+    "final_position": (("iteration", "node", "axis"), "mm", "nodal positions at the final time"),
+    "as_printed_position": (("iteration", "node", "axis"), "mm", "as-printed nodal positions of the design"),
 }
 
 AXIS_NAMES = ("x", "y", "z")

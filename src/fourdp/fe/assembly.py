@@ -64,7 +64,7 @@ class Pattern:
         scatter_add(Ke, self.element_index, self._data)
         data = self._data + self.border
         if extra is not None:
-            data[extra[0]] += extra[1]
+            np.add.at(data, extra[0], extra[1])
         return sp.csc_matrix((data, self.indices, self.indptr),
                              shape=(self.n_total, self.n_total))
 

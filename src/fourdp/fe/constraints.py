@@ -91,13 +91,13 @@ class Constraints:
         held = self._held_dofs()
         clash = np.intersect1d(dofs, list(held))
         if clash.size:
-            if kind == "fix" and all(held[d] == "fix" for d in clash):
+            if kind == "fix" and all(held[d][0] == "fix" for d in clash):
                 dofs = np.setdiff1d(dofs, clash)
             else:
                 d = int(clash[0])
                 raise UserError(f"constraint {label or kind!r}: node {d // self.dim} axis "
                                 f"{'xyz'[d % self.dim]} is already constrained by "
-                                f"{held[d]!r}; remove the overlap")
+                                f"{held[d][1]!r}; remove the overlap")
             if dofs.size == 0:
                 return
         dofs = dofs.reshape(-1, 1)
@@ -121,8 +121,9 @@ class Constraints:
         """The tie rows (``ties=True``) or the single-dof fix/prescribe rows."""
         return Constraints(self.dim, [g for g in self.groups if (g.kind == "tie") == ties])
 
-    def _held_dofs(self) -> dict[int, str]:
-        return {int(d): g.label or g.kind for g in self.groups if g.kind != "tie"
+    def _held_dofs(self) -> dict[int, tuple[str, str]]:
+        """dof → (kind, label) of the fix/prescribe row holding it."""
+        return {int(d): (g.kind, g.label or g.kind) for g in self.groups if g.kind != "tie"
                 for d in g.dofs.ravel()}
 
     @property

@@ -141,6 +141,7 @@ class Model:
         """Consistent mass ∫ρ NᵀN dV (tonne), or its row-sum lumping (the paper's)."""
         key = ("mass", lumped)
         if key not in self._cache:
+            self.check()
             g = self.geometry
             rho = np.array([m.density for m in self.materials])[self.element_material]
             Me = np.einsum("qa,qb,eq->eab", g.N, g.N, g.wdet * rho[:, None])

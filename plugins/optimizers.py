@@ -1,0 +1,137 @@
+"""Optimisers for the inverse-design loop.
+
+``bounded_scalar``
+    The paper's choice: MATLAB ``fminbnd`` — Brent's golden-section search with parabolic
+    interpolation on a bounded interval — here scipy's implementation of the same
+    algorithm, with fminbnd's default tolerances (TolX 1e-4, at most 500 evaluations).
+``bracket_root``
+    For metrics monotonic in the variable: Brent's root finding on D_pred − D_target,
+    which needs far fewer simulations than minimising the square. It evaluates both
+    bounds first; without a sign change (target out of reach, or not monotonic) it falls
+    back to ``bounded_scalar`` and says so. With ``signed = true`` it uses the metric's
+    natural sign where it has one (the chord of a strip curling past a ring turns
+    negative), which turns a touching minimum into a root — but a root of a different
+    quantity: for the free ring the mean signed chord vanishes between the closure of
+    the bottom and of the top end points, not where their mean distance is smallest.
+``nelder_mead``
+    Several variables at once (the paper's stated future work), bounded simplex search.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from scipy import optimize
+
+import fourdp
+from fourdp.design import Optimizer, Outcome
+
+
+class BoundedScalar(Optimizer):
+    name = "bounded_scalar"
+    description = "golden section + parabolic interpolation (MATLAB fminbnd)"
+    max_variables = 1
+
+    def __init__(self, xtol: float = 1e-4, max_evaluations: int = 500):
+        super().__init__(xtol=xtol, max_evaluations=max_evaluations)
+        self.xtol = xtol
+        self.max_evaluations = max_evaluations
+
+    @classmethod
+    def from_table(cls, table):
+        if table is None:
+            return cls()
+        obj = cls(xtol=table.number("xtol", 1e-4, positive=True),
+                  max_evaluations=table.integer("max_evaluations", 500, minimum=3))
+        table.finish()
+        return obj
+
+    def run(self, problem) -> Outcome:
+        (lo, hi), = problem.bounds
+        res = optimize.minimize_scalar(lambda x: problem.objective([x]), bounds=(lo, hi),
+                                       method="bounded",
+                                       options=dict(xatol=self.xtol, maxiter=self.max_evaluations))
+        return Outcome(np.array([res.x]), bool(res.success), str(res.message))
+
+
+class BracketRoot(Optimizer):
+    name = "bracket_root"
+    description = "Brent root finding on D_pred − D_target (monotonic metrics), falls back to bounded_scalar"
+    max_variables = 1
+
+    def __init__(self, xtol: float = 1e-5, max_evaluations: int = 100, signed: bool = False):
+        super().__init__(xtol=xtol, max_evaluations=max_evaluations, signed=signed)
+        self.xtol = xtol
+        self.max_evaluations = max_evaluations
+        self.signed = signed
+
+    @classmethod
+    def from_table(cls, table):
+        if table is None:
+            return cls()
+        obj = cls(xtol=table.number("xtol", 1e-5, positive=True),
+                  max_evaluations=table.integer("max_evaluations", 100, minimum=3),
+                  signed=table.boolean("signed", False))
+        table.finish()
+        return obj
+
+    def _residual(self, problem, x) -> float:
+        ev = problem.evaluate([x])
+        return (ev.signed if self.signed else ev.metric) - problem.target
+
+    def run(self, problem) -> Outcome:
+        (lo, hi), = problem.bounds
+        r_lo, r_hi = self._residual(problem, lo), self._residual(problem, hi)
+        if r_lo == 0.0 or r_hi == 0.0:
+            x = lo if r_lo == 0.0 else hi
+            return Outcome(np.array([x]), True, "target met at a bound")
+        if np.sign(r_lo) == np.sign(r_hi):
+            out = BoundedScalar().run(problem)
+            out.message = ("no sign change of D_pred − D_target between the bounds (target "
+                           "out of reach, or the metric is not monotonic): fell back to "
+                           "bounded_scalar; " + out.message)
+            return out
+        x, info = optimize.brentq(lambda x: self._residual(problem, x), lo, hi, xtol=self.xtol,
+                                  maxiter=self.max_evaluations, full_output=True,
+                                  disp=False)
+        monotonic = _monotonic(problem, self.signed)
+        msg = "root bracketed and found" + ("" if monotonic else
+                                           "; the evaluated residuals are not monotonic in x")
+        return Outcome(np.array([x]), bool(info.converged), msg)
+
+
+def _monotonic(problem, signed: bool) -> bool:
+    pts = sorted((e.x[0], e.signed if signed else e.metric) for e in problem.history)
+    d = np.diff([p[1] for p in pts])
+    return bool(np.all(d >= 0) or np.all(d <= 0))
+
+
+class NelderMead(Optimizer):
+    name = "nelder_mead"
+    description = "bounded Nelder–Mead simplex for several variables"
+    max_variables = None
+
+    def __init__(self, xtol: float = 1e-4, ftol: float = 1e-10, max_evaluations: int = 400):
+        super().__init__(xtol=xtol, ftol=ftol, max_evaluations=max_evaluations)
+        self.xtol, self.ftol, self.max_evaluations = xtol, ftol, max_evaluations
+
+    @classmethod
+    def from_table(cls, table):
+        if table is None:
+            return cls()
+        obj = cls(xtol=table.number("xtol", 1e-4, positive=True),
+                  ftol=table.number("ftol", 1e-10, positive=True),
+                  max_evaluations=table.integer("max_evaluations", 400, minimum=3))
+        table.finish()
+        return obj
+
+    def run(self, problem) -> Outcome:
+        res = optimize.minimize(problem.objective, problem.x0, method="Nelder-Mead",
+                                bounds=problem.bounds,
+                                options=dict(xatol=self.xtol, fatol=self.ftol,
+                                             maxfev=self.max_evaluations))
+        return Outcome(np.asarray(res.x, float), bool(res.success), str(res.message))
+
+
+@fourdp.hookimpl
+def fourdp_register_optimizers():
+    return [BoundedScalar, BracketRoot, NelderMead]

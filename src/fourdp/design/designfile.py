@@ -1,0 +1,146 @@
+"""The design file (TOML): which model, which variables, which metric and target.
+
+    [design]
+    name = "fig2_free"
+    model = "fig2b_forward.toml"        # a model file, relative to this one
+    metric = "chord_length"             # or a table: [design.metric] name = "...", options
+    target = 0.0                        # in the metric's unit
+    tolerance = 0.01                    # |D_pred − D_target| that counts as reached
+    optimizer = "bounded_scalar"        # or a table: [design.optimizer] name = "...", options
+    [design.set]                        # optional: model fields fixed for this design
+    "time.end" = 30.0
+    [[design.variables]]
+    path = "geometry.length"
+    bounds = [50.0, 100.0]
+    initial = 70.0                      # optional (nelder_mead starts there)
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from ..config import Table, load_toml
+from ..errors import UserError
+from ..modelfile import ModelData, read_model_data
+from ..plugins import Plugins, plugin_manager
+from . import paths
+from .optimizer import Optimizer
+from .problem import Variable
+
+_UNITS = {"length": "mm", "thickness": "mm", "width": "mm", "E": "MPa", "viscosity": "MPa s",
+          "density": "t/mm3", "tau": "s"}
+
+
+@dataclass
+class DesignSpec:
+    """A checked design problem, ready for :func:`fourdp.design.loop.run_design`."""
+
+    name: str
+    source: Path
+    model_source: Path
+    model_data: ModelData
+    variables: list[Variable]
+    metric: object
+    metric_name: str
+    target: float
+    tolerance: float
+    optimizer: Optimizer
+    optimizer_name: str
+    text: str = ""
+    overrides: dict = field(default_factory=dict)
+
+
+def load_design(path: str | Path, plugins: Plugins | None = None) -> DesignSpec:
+    plugins = plugins or plugin_manager()
+    path = Path(path)
+    top = load_toml(path)
+    return design_from_table(top.table("design"), path, plugins, top)
+
+
+def design_from_table(dt: Table, path: Path, plugins: Plugins, top: Table | None = None,
+                      model_data: dict | None = None) -> DesignSpec:
+    """Check a ``[design]`` table; ``model_data`` replaces reading ``model`` (studies pass
+    a model they already changed)."""
+    name = dt.string("name", path.stem)
+    model_file = path.parent / dt.string("model")
+    if model_data is None:
+        if not model_file.is_file():
+            raise dt.error("model", f"model file {model_file} not found")
+        model_data = read_model_data(model_file)
+    overrides = {}
+    st = dt.table("set", {})
+    for key in list(st.keys()):
+        value = st.raw(key)
+        try:
+            paths.get(model_data, key)
+        except UserError as exc:
+            raise st.error(key, exc.message) from None
+        overrides[key] = value
+    if overrides:
+        model_data = paths.with_values(model_data, overrides, numbers_only=False)
+    metric_name, metric = _plugin_choice(dt, "metric", plugins.metrics)
+    target = dt.number("target")
+    tolerance = dt.number("tolerance", 1e-3, positive=True)
+    opt_name, optimizer = _plugin_choice(dt, "optimizer", plugins.optimizers,
+                                         default="bounded_scalar")
+    variables = []
+    for vt in dt.tables("variables"):
+        variables.append(_variable(vt, model_data))
+    if not variables:
+        raise dt.error("variables", "needs at least one [[design.variables]]")
+    limit = type(optimizer).max_variables
+    if limit is not None and len(variables) > limit:
+        raise dt.error("optimizer", f"{opt_name!r} handles {limit} variable(s), the design has "
+                       f"{len(variables)}; use nelder_mead")
+    dt.finish()
+    if top is not None:
+        top.finish()
+    return DesignSpec(name=name, source=path, model_source=model_file, model_data=model_data,
+                      variables=variables, metric=metric, metric_name=metric_name,
+                      target=target, tolerance=tolerance, optimizer=optimizer,
+                      optimizer_name=opt_name, text=dt.text or "", overrides=overrides)
+
+
+def _plugin_choice(dt: Table, key: str, registry, default: str | None = None):
+    """``key = "name"`` or a table ``[design.key]`` with ``name`` and the plugin's options."""
+    value = dt.raw(key, default)
+    if value is None:
+        raise dt.error(key, "is required but missing")
+    if isinstance(value, str):
+        try:
+            cls = registry.get(value)
+        except UserError as exc:
+            raise dt.error(key, exc.message) from None
+        table = None
+        name = value
+    else:
+        table = dt.table(key)
+        name = table.string("name")
+        try:
+            cls = registry.get(name)
+        except UserError as exc:
+            raise table.error("name", exc.message) from None
+    try:
+        return name, cls.from_table(table)
+    except UserError as exc:
+        if exc.file:
+            raise
+        raise dt.error(key, exc.message) from None
+
+
+def _variable(vt: Table, model_data: dict) -> Variable:
+    path = vt.string("path")
+    try:
+        paths.get_number(model_data, path)
+    except UserError as exc:
+        raise vt.error("path", exc.message) from None
+    bounds = vt.vector("bounds", length=2)
+    if not bounds[0] < bounds[1]:
+        raise vt.error("bounds", f"lower bound must be below the upper one, got {bounds}")
+    initial = vt.number("initial", None)
+    if initial is not None and not bounds[0] <= initial <= bounds[1]:
+        raise vt.error("initial", f"{initial:g} lies outside the bounds {bounds}")
+    vt.finish()
+    return Variable(path, bounds[0], bounds[1], initial,
+                    unit=_UNITS.get(paths.parse(path)[-1], ""))

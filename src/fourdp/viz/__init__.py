@@ -1,0 +1,1 @@
+"""Figures (matplotlib, drawn off-screen to PNG): convergence plots and deformed shapes."""
