@@ -24,13 +24,14 @@ from .fe.model import Model, SolverOptions
 from .hookspecs import hookimpl
 from .materials import Material
 from .metric import Metric
+from .modelfile import ModelSpec, build_model, load_model, read_model_data
 from .plugins import plugin_manager
 from .results import Result, open_result
 
 __version__ = "0.1.0"
 
 __all__ = [
-    "History", "Material", "Mesh", "Metric", "Model", "Result", "SolverError",
-    "SolverOptions", "UserError", "hookimpl", "open_result", "plugin_manager",
-    "strip_mesh", "__version__",
+    "History", "Material", "Mesh", "Metric", "Model", "ModelSpec", "Result", "SolverError",
+    "SolverOptions", "UserError", "build_model", "hookimpl", "load_model", "open_result",
+    "plugin_manager", "read_model_data", "strip_mesh", "__version__",
 ]

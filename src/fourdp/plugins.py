@@ -62,16 +62,23 @@ class Plugins:
 
     def __init__(self, pm: pluggy.PluginManager):
         self.pm = pm
-        self.materials = self._collect("material", "kind", pm.hook.fourdp_register_materials)
-        self.metrics = self._collect("metric", "name", pm.hook.fourdp_register_metrics)
-        self.optimizers = self._collect("optimizer", "name", pm.hook.fourdp_register_optimizers)
+        self.materials = self._collect("material", "kind", "fourdp_register_materials")
+        self.metrics = self._collect("metric", "name", "fourdp_register_metrics")
+        self.optimizers = self._collect("optimizer", "name", "fourdp_register_optimizers")
 
-    def _collect(self, kind: str, key: str, hook) -> Registry:
+    def _collect(self, kind: str, key: str, hook_name: str) -> Registry:
+        """Call the hook one plugin at a time (through pluggy, so ``--trace-hooks`` sees
+        it) to know which plugin registered which class."""
         reg = Registry(kind, key)
-        for impl in hook.get_hookimpls():
+        impls = getattr(self.pm.hook, hook_name).get_hookimpls()
+        plugins = [impl.plugin for impl in impls]
+        for impl in impls:
+            others = [p for p in plugins if p is not impl.plugin]
+            caller = self.pm.subset_hook_caller(hook_name, remove_plugins=others)
             source = _source_of(self.pm, impl.plugin)
-            for cls in impl.function() or []:
-                reg.add(cls, source)
+            for result in caller():
+                for cls in result or []:
+                    reg.add(cls, source)
         return reg
 
 
