@@ -25,6 +25,7 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from scipy.integrate import RK23
+from scipy.sparse.csgraph import reverse_cuthill_mckee
 
 from ..errors import SolverError, UserError
 from ..results import Result
@@ -91,14 +92,28 @@ class _Implicit:
             raise UserError("a tie involves a fixed or prescribed dof; tie free dofs only")
         self.A = sp.csr_matrix(A[self.free]) if A.shape[1] else None
         self.ncon = A.shape[1]
+        if self.ncon:
+            self.order = np.arange(self.free.size)
+            self.lu_options = {}
+        else:
+            # symmetric, no multipliers: number the free dofs once by reverse Cuthill–McKee
+            # and let SuperLU factorise in that order (no ordering cost per Newton step;
+            # measured faster than its own minimum-degree orderings on strips)
+            probe = Pattern(gmap[model.edofs], self.free.size, None)
+            K0 = sp.csc_matrix((np.ones(probe.nnz), probe.indices, probe.indptr))
+            rcm = reverse_cuthill_mckee(K0.tocsr(), symmetric_mode=True)
+            self.order = np.empty_like(rcm)
+            self.order[rcm] = np.arange(rcm.size)     # free dof k → row order[k]
+            gmap[self.free] = self.order
+            self.lu_options = dict(permc_spec="NATURAL", diag_pivot_thresh=0.0,
+                                   options=dict(SymmetricMode=True))
         self.pattern = Pattern(gmap[model.edofs], self.free.size, self.A)
-        self.lu_options = ({} if self.ncon else
-                           dict(permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
-                                options=dict(SymmetricMode=True)))
         self.inertia = options.inertia
         if self.inertia:
             self.M = model.mass_matrix()
-            self.mass_map = self.pattern.map_matrix(self.M[self.free][:, self.free])
+            Mf = sp.coo_matrix(self.M[self.free][:, self.free])
+            self.mass_map = self.pattern.map_matrix(sp.coo_matrix(
+                (Mf.data, (self.order[Mf.row], self.order[Mf.col])), shape=Mf.shape))
         self.L = model.characteristic_length()
         self.stats = dict(steps=0, rejected_error=0, rejected_newton=0, newton_iterations=0,
                           factorizations=0, auto_support=self.auto_support)
@@ -133,7 +148,8 @@ class _Implicit:
                 v = a0 * u + h_u
                 R += self.M @ (a0 * v + h_v)
                 extra = (self.mass_map[0], self.mass_map[1] * a0 * a0)
-            Rf = R[free]
+            Rf = np.empty(free.size)
+            Rf[self.order] = R[free]              # into the solver's dof order
             if self.ncon:
                 Rf = Rf + self.A @ lam
                 rhs = -np.concatenate([Rf, self.A.T @ u[free]])
@@ -149,7 +165,7 @@ class _Implicit:
             self.stats["factorizations"] += 1
             if not np.all(np.isfinite(delta)):
                 return None
-            du = delta[:free.size]
+            du = delta[:free.size][self.order]
             u[free] += du
             lam += delta[free.size:]
             step = np.max(np.abs(du)) if du.size else 0.0

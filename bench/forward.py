@@ -1,0 +1,100 @@
+"""Forward-simulation benchmark: prints figures, never passes or fails on time.
+
+1. numba compile time, measured apart: the same run in two fresh processes sharing an
+   empty cache directory — the first compiles and writes the cache, the second loads it
+   (that a second CLI start compiles nothing is what the second figure shows).
+2. The paper's Fig. 2(b) forward problem (studies/fig2b_forward.toml) with the implicit
+   integrator: median wall time of several runs, steps, Newton iterations.
+3. Both integrators on a time-scaled Fig. 2(b) — density × 1e6, TPU viscosity 0.1 MPa·s,
+   on the paper's own triangles — that explicit RK23 can finish (SPEC §2: at physical
+   density it needs microsecond steps): wall times, their ratio, steps, and how far the
+   two tip trajectories are apart (same equations of motion, so they should coincide).
+
+Run: ``make bench`` (or ``.venv/bin/python bench/forward.py``).
+"""
+
+from __future__ import annotations
+
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from _common import median_time, peak_rss_mb  # noqa: E402
+
+STUDY = ROOT / "studies" / "fig2b_forward.toml"
+
+
+def compile_times() -> tuple[float, float]:
+    """Seconds for a cold (compiling) and a warm (cache-loading) process doing one run."""
+    code = ("import time; t0 = time.perf_counter(); from fourdp.modelfile import load_model; "
+            f"s = load_model({str(STUDY)!r}); s.model.simulate(s.times, s.options); "
+            "print(time.perf_counter() - t0)")
+    with tempfile.TemporaryDirectory() as cache:
+        env = dict(os.environ, NUMBA_CACHE_DIR=cache)
+        out = []
+        for _ in range(2):
+            t0 = time.perf_counter()
+            subprocess.run([sys.executable, "-c", code], env=env, check=True,
+                           capture_output=True, text=True)
+            out.append(time.perf_counter() - t0)
+    return out[0], out[1]
+
+
+def main() -> None:
+    from fourdp import SolverOptions
+    from fourdp.design import paths
+    from fourdp.modelfile import build_model, load_model, read_model_data
+
+    cold, warm = compile_times()
+    print("numba compile (fresh cache, whole process incl. imports)")
+    print(f"  first process  {cold:7.2f} s   (compiles and writes the cache)")
+    print(f"  second process {warm:7.2f} s   (loads the cache)  → compile ≈ {cold - warm:.2f} s")
+
+    spec = load_model(STUDY)
+    spec.model.simulate(spec.times, spec.options)            # warm-up in this process
+    med, runs, res = median_time(lambda: spec.model.simulate(spec.times, spec.options), 7)
+    st = res.stats
+    print("\nFig. 2(b) forward, implicit (31 × 9 nodes, quad9, 0–20 s)")
+    print(f"  wall time median {med * 1e3:7.1f} ms over {len(runs)} runs "
+          f"(min {min(runs) * 1e3:.1f}, max {max(runs) * 1e3:.1f})   goal < 100 ms")
+    print(f"  steps {st['steps']}, rejected {st['rejected_error'] + st['rejected_newton']}, "
+          f"Newton iterations {st['newton_iterations']}, "
+          f"{med / max(st['newton_iterations'], 1) * 1e3:.2f} ms per iteration")
+    print(f"  peak memory of this process so far {peak_rss_mb():.0f} MB")
+
+    # time-scaled problem both integrators can run
+    scaled_data = paths.with_values(read_model_data(STUDY), {
+        "mesh.element": "tri3", "materials.tpu.viscosity": 0.1,
+        "materials.tpu.density": 1.2e-3, "materials.gel.density": 1.1e-3}, numbers_only=False)
+    scaled_spec = build_model(scaled_data, STUDY)
+    scaled, tri = scaled_spec.model, scaled_spec.model.mesh
+    times = np.linspace(0.0, 20.0, 41)
+    tip = tri.node_sets["right_top"][0]
+    rows = {}
+    for label, opts in (("implicit, inertia", SolverOptions(integrator="implicit", inertia=True)),
+                        ("paper RK23", SolverOptions(integrator="paper"))):
+        reps = 3 if label.startswith("implicit") else 1
+        t, _, r = median_time(lambda: scaled.simulate(times, opts), reps)
+        rows[label] = (t, r)
+    print("\nTime-scaled Fig. 2(b) (tri3 31 × 9, density × 1e6, TPU c = 0.1 MPa·s, 0–20 s)")
+    for label, (t, r) in rows.items():
+        extra = (f"rhs evaluations {r.stats['rhs_evaluations']}" if "rhs_evaluations" in r.stats
+                 else f"Newton iterations {r.stats['newton_iterations']}")
+        print(f"  {label:18s} {t:8.3f} s   steps {r.stats['steps']:6d}   {extra}")
+    (ti, ri), (tp, rp) = rows["implicit, inertia"], rows["paper RK23"]
+    gap = np.linalg.norm(ri.positions[:, tip] - rp.positions[:, tip], axis=-1)
+    print(f"  paper / implicit wall-time ratio {tp / ti:.0f}×")
+    print(f"  tip trajectories apart: max {gap.max():.3f} mm, final {gap[-1]:.3f} mm "
+          f"({100 * gap[-1] / 73.81:.2f}% of the length)")
+    print(f"  peak memory of this process {peak_rss_mb():.0f} MB")
+
+
+if __name__ == "__main__":
+    main()
