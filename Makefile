@@ -14,8 +14,12 @@ $(STAMP): pyproject.toml
 
 setup: $(STAMP)
 
+# The paper's Fig. 2: the forward ring, then the inverse design of Fig. 2(c) (a
+# prediction: only the ring's swelling strain is calibrated) and its convergence plots.
 demo: $(STAMP)
 	$(VENV)/bin/studyctl simulate studies/fig2b_forward.toml --output runs/fig2b_forward.h5
+	$(VENV)/bin/studyctl design studies/fig2_fixed.toml --output runs/fig2_fixed.h5
+	$(VENV)/bin/studyctl plot runs/fig2_fixed.h5
 
 # The whole suite, then the kernel tests again with the JIT off, so that the kernels'
 # Python source is what the NumPy references check (a numba miscompile would differ).
@@ -25,6 +29,7 @@ test: $(STAMP)
 
 bench: $(STAMP)
 	$(PY) bench/forward.py
+	$(PY) bench/design.py
 
 lint: $(STAMP)
 	$(PY) -m compileall -q src plugins bench tests

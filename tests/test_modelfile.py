@@ -2,6 +2,8 @@
 
 from pathlib import Path
 
+import tomllib
+
 import numpy as np
 import pytest
 
@@ -57,7 +59,11 @@ def test_fig2b_file_builds_the_papers_bilayer(plugins):
     assert mesh.grid_shape == (31, 9) and mesh.family.name == "quad9"
     assert np.ptp(mesh.X, axis=0) == pytest.approx([73.81, 4.0])
     gel = spec.model.materials[spec.model.element_material[mesh.element_sets["gel"][0]]]
-    assert gel.kind == "hydrogel" and gel.u_inf == pytest.approx([0.307] * 3)
+    # the calibrated strain (studies/calibrated.toml) overrides the assumed estimate, and
+    # lies within 0.5% of the cross-code reference 0.307 on 31 × 9 nodes (SPEC §4)
+    calibrated = tomllib.loads((STUDIES / "calibrated.toml").read_text())["materials"]["gel"]
+    assert gel.kind == "hydrogel" and gel.u_inf == pytest.approx([calibrated["u_inf"]] * 3)
+    assert calibrated["u_inf"] == pytest.approx(0.307, rel=5e-3)
     assert spec.times == pytest.approx(np.linspace(0.0, 20.0, 11))
     assert spec.options.integrator == "implicit" and not spec.model.constraints.groups
 

@@ -241,22 +241,27 @@ class Model:
         Quasi-static equilibrium of an unconstrained body is singular. A statically
         determinate support carries no reaction while the only loads are self-equilibrated
         (eigenstrains), so the shape is that of the free body, up to a rigid motion:
-        node A nearest the centroid is held, node B in A's cross-section (farthest along
-        y) is held along x (and z), and in 3D node C across the width is held along x.
+        node A nearest the centroid is held; node B, farthest from A along y, is held
+        along x (and z), which stops rotation about z (and x) whenever B's y differs from
+        A's — on a strip B sits in A's cross-section; in 3D node C, farthest along z, is
+        held along x (rotation about y). No alignment of the mesh with the axes is needed.
         """
         X = self.mesh.X
         dim = self.mesh.dim
         c = X.mean(axis=0)
         a = int(np.argmin(np.linalg.norm(X - c, axis=1)))
+        d = X - X[a]
+        span = float(np.ptp(X, axis=0).max())
         cons = Constraints(dim)
         cons.fix([a], list(range(dim)), "free-body support A")
-        others = [k for k in range(dim) if k != 1]
-        same = np.all(np.abs(X[:, others] - X[a, others]) < 1e-9, axis=1)
-        b = int(np.argmax(np.where(same, np.abs(X[:, 1] - X[a, 1]), -1)))
+        # farthest along y; among near-ties the one closest to A's cross-section
+        b = int(np.argmax(np.abs(d[:, 1]) - 1e-6 * np.linalg.norm(np.delete(d, 1, axis=1),
+                                                                    axis=1)))
+        if abs(d[b, 1]) <= 1e-9 * span:
+            raise UserError("cannot support a free part that is flat in y")
         cons.fix([b], [0] + ([2] if dim == 3 else []), "free-body support B")
         if dim == 3:
-            same = np.all(np.abs(X[:, :2] - X[a, :2]) < 1e-9, axis=1)
-            cc = int(np.argmax(np.where(same, np.abs(X[:, 2] - X[a, 2]), -1)))
+            cc = int(np.argmax(np.abs(d[:, 2]) - 1e-6 * np.linalg.norm(d[:, :2], axis=1)))
             cons.fix([cc], [0], "free-body support C")
         return cons
 

@@ -1,0 +1,1 @@
+"""Verification tests: numbers asserted against independent references."""
