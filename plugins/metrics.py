@@ -294,7 +294,13 @@ class ShapeDistance(fourdp.Metric):
     def __init__(self, points=None, row="bottom"):
         if points is None or len(points) == 0:
             raise UserError("shape_distance needs target 'points' (or a 'file' of x,y)")
-        self.points = np.asarray(points, float)
+        try:
+            self.points = np.asarray(points, float)
+        except (TypeError, ValueError):
+            raise UserError(f"'points' must be a list of [x, y] pairs, got {points!r}") from None
+        if self.points.ndim != 2 or self.points.shape[1] not in (2, 3):
+            raise UserError(f"'points' must be a list of [x, y] (or [x, y, z]) pairs, "
+                            f"got {points!r}")
         self.row = row
 
     @classmethod

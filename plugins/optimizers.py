@@ -85,7 +85,7 @@ class BracketRoot(Optimizer):
             x = lo if r_lo == 0.0 else hi
             return Outcome(np.array([x]), True, "target met at a bound")
         if np.sign(r_lo) == np.sign(r_hi):
-            out = BoundedScalar().run(problem)
+            out = BoundedScalar(max_evaluations=self.max_evaluations).run(problem)
             out.message = ("no sign change of D_pred − D_target between the bounds (target "
                            "out of reach, or the metric is not monotonic): fell back to "
                            "bounded_scalar; " + out.message)

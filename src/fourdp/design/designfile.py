@@ -71,12 +71,14 @@ def design_from_table(dt: Table, path: Path, plugins: Plugins, top: Table | None
     overrides = {}
     st = dt.table("set", {})
     for key in list(st.keys()):
-        value = st.raw(key)
-        try:
-            paths.get(model_data, key)
-        except UserError as exc:
-            raise st.error(key, exc.message) from None
-        overrides[key] = value
+        # an unquoted dotted key (mesh.nodes = ...) arrives as a nested table: flatten it
+        # into paths, so it sets one field instead of replacing the whole model table
+        for path, value in _flatten(key, st.raw(key)):
+            try:
+                paths.get(model_data, path)
+            except UserError as exc:
+                raise st.error(key, exc.message) from None
+            overrides[path] = value
     if overrides:
         model_data = paths.with_values(model_data, overrides, numbers_only=False)
     metric_name, metric = _plugin_choice(dt, "metric", plugins.metrics)
@@ -100,6 +102,12 @@ def design_from_table(dt: Table, path: Path, plugins: Plugins, top: Table | None
                       variables=variables, metric=metric, metric_name=metric_name,
                       target=target, tolerance=tolerance, optimizer=optimizer,
                       optimizer_name=opt_name, text=dt.text or "", overrides=overrides)
+
+
+def _flatten(prefix: str, value) -> list[tuple[str, object]]:
+    if isinstance(value, dict):
+        return [item for k, v in value.items() for item in _flatten(f"{prefix}.{k}", v)]
+    return [(prefix, value)]
 
 
 def _plugin_choice(dt: Table, key: str, registry, default: str | None = None):

@@ -34,6 +34,13 @@ class Variable:
         return self.initial if self.initial is not None else 0.5 * (self.lower + self.upper)
 
 
+def variable_names(variables: list[Variable]) -> list[str]:
+    """Short names where they are unique, full paths where two would collide
+    (``layers[0].thickness`` and ``layers[1].thickness``)."""
+    short = [v.name for v in variables]
+    return [v.name if short.count(v.name) == 1 else v.path for v in variables]
+
+
 @dataclass
 class Evaluation:
     """One forward simulation at design point ``x``."""

@@ -16,6 +16,7 @@ import xarray as xr
 
 from .. import schema
 from ..errors import UserError
+from .problem import variable_names
 
 _ROWS = ("design_value", "metric", "objective", "wall_time", "steps", "newton_iterations",
          "final_position", "as_printed_position")
@@ -60,6 +61,7 @@ def write_header(group: h5py.Group, spec, connectivity: np.ndarray) -> None:
         "metric_unit": type(spec.metric).unit, "target": spec.target,
         "tolerance": spec.tolerance, "optimizer": spec.optimizer_name,
         "variables": json.dumps([v.path for v in spec.variables]),
+        "variable_names": json.dumps(variable_names(spec.variables)),
         "variable_units": json.dumps([v.unit for v in spec.variables]),
         "bounds": json.dumps([[v.lower, v.upper] for v in spec.variables]),
         "design_file": spec.text, "fourdp_version": __version__, "units": "mm, s, N, MPa",
@@ -80,7 +82,7 @@ def write_outcome(group: h5py.Group, outcome) -> None:
 def read_iterations(group: h5py.Group) -> xr.Dataset:
     """One design's iterations as a Dataset (also used for each case of a study)."""
     attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in group.attrs.items()}
-    names = [p.rsplit(".", 1)[-1] for p in json.loads(attrs["variables"])]
+    names = json.loads(attrs["variable_names"])
     data = {}
     for name in _ROWS:
         a = schema.attrs(name)
