@@ -9,6 +9,8 @@ so an error in an included file names that file.
     include = ["materials.toml"]   # relative to this file; deep-merged, this file wins
     [model]      name, plane = "strain" | "stress", width (mm), stimulus_zz
     [geometry]   length (mm), layers = [{ name, thickness (mm), material }, ...] bottom up
+    [geometry.base]   optional block under the left end: name, length, thickness, material,
+                      intervals (through it), intervals_x (along it, of the strip's nx − 1)
     [mesh]       nodes = [nx, ny], element = "quad9" | "quad4" | "tri3"
     [materials.NAME]  model = a registered material kind, then that kind's fields
     [[constraints]]   kind = "fix" (axes) | "prescribe" (axis, value + ramp or table)
@@ -31,7 +33,7 @@ import numpy as np
 from .config import _MISSING, Table, load_toml
 from .errors import UserError
 from .fe.constraints import History, axis_index
-from .fe.mesh import Mesh, strip_mesh
+from .fe.mesh import Base, Mesh, strip_mesh
 from .fe.model import Model, SolverOptions
 from .plugins import Plugins, plugin_manager
 
@@ -178,6 +180,7 @@ def build_model(data: dict, source: str | Path, plugins: Plugins | None = None) 
     geo = root.table("geometry")
     length = geo.number("length", positive=True)
     layers = _layers(geo, materials)
+    base, base_material = _base(geo, materials, [n for n, _, _ in layers])
     geo.finish()
 
     mt = root.table("mesh")
@@ -185,11 +188,13 @@ def build_model(data: dict, source: str | Path, plugins: Plugins | None = None) 
     element = mt.string("element", "quad9", choices=ELEMENTS)
     mt.finish()
     with _field(mt, "nodes"):
-        mesh = strip_mesh(length, [(n, t) for n, t, _ in layers], nodes=nodes,
+        mesh = strip_mesh(length, [(n, t) for n, t, _ in layers], nodes=nodes, base=base,
                           element=element)
     model = Model(mesh, **model_kw)
     for layer, _, material in layers:
         model.set_subregion(layer, material)
+    if base is not None:
+        model.set_subregion(base.name, base_material)
 
     for ct in root.tables("constraints", []):
         _constraint(ct, model)
@@ -235,6 +240,24 @@ def _layers(geo: Table, materials: dict) -> list[tuple[str, float, object]]:
         lt.finish()
         layers.append((name, thickness, materials[mat]))
     return layers
+
+
+def _base(geo: Table, materials: dict, layer_names: list[str]):
+    """``[geometry.base]``: a block under the strip's left end (the paper's fixed part)."""
+    bt = geo.table("base", None)
+    if bt is None:
+        return None, None
+    name = bt.string("name", "base")
+    if name in layer_names or name == "all":
+        raise bt.error("name", f"{name!r} is already a layer name or reserved")
+    mat = bt.string("material")
+    if mat not in materials:
+        raise bt.error("material", f"unknown material {mat!r}; defined in [materials]: "
+                       + (", ".join(sorted(materials)) or "none"))
+    base = Base(name, bt.number("length", positive=True), bt.number("thickness", positive=True),
+                bt.integer("intervals", 4, minimum=1), bt.integer("intervals_x", 4, minimum=1))
+    bt.finish()
+    return base, materials[mat]
 
 
 def _node_counts(mt: Table) -> tuple[int, int]:

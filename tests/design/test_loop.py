@@ -124,8 +124,9 @@ def test_record_file(runs):
     spec, out, rec = runs["bracket_root"]
     ds = open_design(rec)
     n = out.simulations
+    n_el = ((NODES[0] - 1) // 2) * ((NODES[1] - 1) // 2)          # quad9 elements
     assert dict(ds.sizes) == {"iteration": n, "variable": 1, "node": NODES[0] * NODES[1],
-                              "axis": 2}
+                              "axis": 2, "element": n_el, "local_node": 9}
     assert ds["design_value"].dims == ("iteration", "variable")
     assert ds["final_position"].dims == ("iteration", "node", "axis")
     assert ds["metric"].dims == ("iteration",)

@@ -89,6 +89,10 @@ def read_iterations(group: h5py.Group) -> xr.Dataset:
         if name == "metric":
             a["units"] = attrs.get("metric_unit", "")
         data[name] = xr.Variable(schema.dims(name), group[name][()], attrs=a)
+    if "connectivity" in group:
+        data["connectivity"] = xr.Variable(schema.dims("connectivity"),
+                                           group["connectivity"][()],
+                                           attrs=schema.attrs("connectivity"))
     dim = group["final_position"].shape[-1]
     coords = {"variable": xr.Variable(("variable",), names,
                                       attrs={"paths": attrs["variables"],

@@ -173,14 +173,35 @@ def _fix_orientation(X: np.ndarray, conn: np.ndarray) -> np.ndarray:
     return conn
 
 
-def strip_mesh(length: float, layers: list[tuple[str, float]], nodes: tuple[int, ...],
-               element: str = "quad9", width: float | None = None) -> Mesh:
-    """The layered strip of the paper (2D) or a layered box (3D, when ``width`` and a
-    third node count are given).
+@dataclass(frozen=True)
+class Base:
+    """A block under the left end of the strip: the fixed part of the paper's Fig. 3(d).
 
-    ``layers`` are (name, thickness) from the bottom face up. Node sets: the four edges
-    (``left``, ``right``, ``bottom``, ``top``), the corners (``left_bottom``, …), and one
-    set per layer interface; element sets: one per layer, by name.
+    The strip's layers run over the whole length; the block fills [0, length] × [0,
+    thickness] below them, and the region beside it under the free strip stays empty.
+    Its x-grid is its own, so stretching the strip in a design leaves the block alone.
+    """
+
+    name: str
+    length: float
+    thickness: float
+    intervals: int = 4          # grid intervals through the block's thickness
+    intervals_x: int = 4        # grid intervals along it (of the strip's nx − 1), fixed so
+    #                             that a design changing the length keeps the node count
+
+
+def strip_mesh(length: float, layers: list[tuple[str, float]], nodes: tuple[int, ...],
+               element: str = "quad9", width: float | None = None,
+               base: Base | None = None) -> Mesh:
+    """The layered strip of the paper (2D) or a layered box (3D, when ``width`` and a
+    third node count are given), optionally on a ``base`` block.
+
+    ``layers`` are (name, thickness) from the bottom face up; ``nodes`` count the strip's
+    grid (the base adds ``base.intervals`` rows). Node sets: the edges (``left``,
+    ``right``, ``bottom``, ``top``: the extreme coordinates), the corners (``left_bottom``:
+    the lowest node of the left edge, …); with a base also ``<base>`` (its nodes),
+    ``<base>_bottom`` and ``<base>_top_right`` (where the free strip leaves the block).
+    Element sets: one per layer and the base, by name, and ``all``.
     """
     family = element_family(element)
     if length <= 0:
@@ -190,17 +211,48 @@ def strip_mesh(length: float, layers: list[tuple[str, float]], nodes: tuple[int,
         raise UserError("every layer thickness must be > 0")
     nx, ny = nodes[0], nodes[1]
     counts = layer_intervals(thick, ny - 1, family.order)
-    axes = [np.linspace(0.0, length, nx), _axis_coordinates(thick, counts)]
+    if base is None:
+        x_axis, y0 = np.linspace(0.0, length, nx), 0.0
+        y_axis = _axis_coordinates(thick, counts)
+    else:
+        if not 0 < base.length < length:
+            raise UserError(f"the base ({base.length:g} mm) must be shorter than the strip "
+                            f"({length:g} mm)")
+        p = family.order
+        if base.thickness <= 0 or min(base.intervals, base.intervals_x) < 1 or \
+                base.intervals % p or base.intervals_x % p:
+            raise UserError(f"the base needs a thickness > 0 and positive multiples of {p} "
+                            "grid intervals through and along it")
+        if base.intervals_x > nx - 1 - p:
+            raise UserError(f"the base takes {base.intervals_x} of the strip's {nx - 1} "
+                            "intervals along x: leave some for the free part")
+        x_axis = _axis_coordinates([base.length, length - base.length],
+                                   [base.intervals_x, nx - 1 - base.intervals_x])
+        y0 = base.thickness
+        y_axis = _axis_coordinates([base.thickness] + thick, [base.intervals] + counts)
+    axes = [x_axis, y_axis]
     if family.dim == 3:
         if len(nodes) != 3 or width is None:
             raise UserError("a 3D mesh needs three node counts and a width")
         axes.append(np.linspace(0.0, width, nodes[2]))
     mesh = structured_grid(axes, family)
-    H = float(sum(thick))
-    _add_standard_sets(mesh, length, H, width if family.dim == 3 else None)
-    y0 = 0.0
+    if base is not None:
+        c = mesh.centroids()
+        mesh = _keep_elements(mesh, ~((c[:, 0] > base.length) & (c[:, 1] < base.thickness)))
+    _add_standard_sets(mesh, width if family.dim == 3 else None)
     lo = [-np.inf] * mesh.dim
     hi = [np.inf] * mesh.dim
+    if base is not None:
+        lo[0], hi[0], lo[1], hi[1] = 0.0, base.length, 0.0, base.thickness
+        mesh.element_sets[base.name] = mesh.elements_in_box(lo, hi)
+        block = mesh.nodes_in_box(lo, hi)
+        X = mesh.X
+        mesh.node_sets[base.name] = block
+        mesh.node_sets[f"{base.name}_bottom"] = block[np.abs(X[block, 1]) < _TOL * length]
+        corner = (np.abs(X[block, 0] - base.length) < _TOL * length) & \
+            (np.abs(X[block, 1] - base.thickness) < _TOL * length)
+        mesh.node_sets[f"{base.name}_top_right"] = block[corner]
+        lo[0], hi[0] = -np.inf, np.inf
     for name, t in layers:
         lo[1], hi[1] = y0, y0 + t
         mesh.element_sets[name] = mesh.elements_in_box(lo, hi)
@@ -209,15 +261,28 @@ def strip_mesh(length: float, layers: list[tuple[str, float]], nodes: tuple[int,
     return mesh
 
 
-def _add_standard_sets(mesh: Mesh, L: float, H: float, W: float | None) -> None:
+def _keep_elements(mesh: Mesh, keep: np.ndarray) -> Mesh:
+    """The mesh without the dropped elements and the nodes only they used."""
+    conn = mesh.conn[keep]
+    used = np.unique(conn)
+    new = np.full(mesh.n_nodes, -1, dtype=np.int64)
+    new[used] = np.arange(used.size)
+    return Mesh(mesh.X[used], new[conn], mesh.family, mesh.grid_shape)
+
+
+def _add_standard_sets(mesh: Mesh, W: float | None) -> None:
     X = mesh.X
-    tol = _TOL * max(L, H)
-    left, right = np.abs(X[:, 0]) < tol, np.abs(X[:, 0] - L) < tol
-    bottom, top = np.abs(X[:, 1]) < tol, np.abs(X[:, 1] - H) < tol
-    sets = {"left": left, "right": right, "bottom": bottom, "top": top,
-            "left_bottom": left & bottom, "left_top": left & top,
-            "right_bottom": right & bottom, "right_top": right & top,
-            "all": np.ones(len(X), bool)}
+    lo, hi = X.min(axis=0), X.max(axis=0)
+    tol = _TOL * float(np.max(hi - lo))
+    left, right = np.abs(X[:, 0] - lo[0]) < tol, np.abs(X[:, 0] - hi[0]) < tol
+    bottom, top = np.abs(X[:, 1] - lo[1]) < tol, np.abs(X[:, 1] - hi[1]) < tol
+    sets = {"left": left, "right": right, "bottom": bottom, "top": top, "all": np.ones(len(X), bool)}
     if W is not None:
         sets["back"], sets["front"] = np.abs(X[:, 2]) < tol, np.abs(X[:, 2] - W) < tol
+    for side, edge in (("left", left), ("right", right)):
+        y = X[:, 1]
+        lowest = np.abs(y - y[edge].min()) < tol
+        highest = np.abs(y - y[edge].max()) < tol
+        sets[f"{side}_bottom"] = edge & lowest
+        sets[f"{side}_top"] = edge & highest
     mesh.node_sets.update({k: np.flatnonzero(v) for k, v in sets.items()})

@@ -57,8 +57,9 @@ def plot_shapes(ds, path: Path, iteration: int | None = None) -> Path:
                                          linewidth=0.5, label="as printed"))
         ax.add_collection(PolyCollection(_polys(X1, conn), facecolor="C0", alpha=0.35,
                                          edgecolor="C0", linewidth=0.5, label="final"))
-    ax.plot(X0[:, 0], X0[:, 1], ",", color="0.6")
-    ax.plot(X1[:, 0], X1[:, 1], ".", ms=1.5, color="C0")
+    else:
+        ax.plot(X0[:, 0], X0[:, 1], ",", color="0.6", label="as printed")
+        ax.plot(X1[:, 0], X1[:, 1], ".", ms=1.5, color="C0", label="final")
     ax.set_aspect("equal")
     ax.autoscale()
     values = ", ".join(f"{n} = {v:.4g}" for n, v in zip(ds["variable"].values,
