@@ -21,6 +21,7 @@ from .errors import SolverError, UserError
 from .fe.constraints import History
 from .fe.mesh import Mesh, strip_mesh
 from .fe.model import Model, SolverOptions
+from .fe.terms import Term
 from .hookspecs import hookimpl
 from .materials import Material
 from .metric import Metric
@@ -32,6 +33,6 @@ __version__ = "0.1.0"
 
 __all__ = [
     "History", "Material", "Mesh", "Metric", "Model", "ModelSpec", "Result", "SolverError",
-    "SolverOptions", "UserError", "build_model", "hookimpl", "load_model", "open_result",
+    "SolverOptions", "Term", "UserError", "build_model", "hookimpl", "load_model", "open_result",
     "plugin_manager", "read_model_data", "strip_mesh", "__version__",
 ]

@@ -28,6 +28,16 @@ def fourdp_register_materials() -> list[type]:
     """
 
 
+@hookspec
+def fourdp_register_terms() -> list[type]:
+    """Return physics-term classes (subclasses of :class:`fourdp.Term`).
+
+    A term adds a residual R(u, t) and its tangent to the equations (springs, contact
+    penalties, …); ``kind`` is how ``[[terms]]`` tables in a model file name it, and
+    ``from_table`` builds it. The diagnosis library adds terms to test missing physics.
+    """
+
+
 # --- measuring the result ---------------------------------------------------------------
 
 @hookspec

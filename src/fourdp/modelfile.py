@@ -16,6 +16,7 @@ so an error in an included file names that file.
     [[constraints]]   kind = "fix" (axes) | "prescribe" (axis, value + ramp or table)
                       | "tie" (with, axes); nodes = set name | { box = [[x0, y0], [x1, y1]] }
     [[loads]]         kind = "gravity" (g, mm/s²) | "force" (nodes, force, N per node)
+    [[terms]]         kind = a registered physics term ("springs", "rigid_plane", …) and its fields
     [time]       start = 0, end, frames = 11 — or times = [...] (s)
     [solver]     the fields of :class:`fourdp.SolverOptions`
 """
@@ -200,6 +201,8 @@ def build_model(data: dict, source: str | Path, plugins: Plugins | None = None) 
         _constraint(ct, model)
     for lt in root.tables("loads", []):
         _load(lt, model)
+    for tt in root.tables("terms", []):
+        _term(tt, model, plugins)
     times = _times(root.table("time"))
     options = _options(root.table("solver", {}))
     root.finish()
@@ -370,6 +373,18 @@ def _load(lt: Table, model: Model) -> None:
         nodes = _node_selection(lt, "nodes", model.mesh)
         model.add_nodal_force(nodes, lt.vector("force", length=dim))
     lt.finish()
+
+
+def _term(tt: Table, model: Model, plugins: Plugins) -> None:
+    """``[[terms]]``: a physics term from the plugin registry (springs, rigid_plane, …)."""
+    kind = tt.string("kind")
+    with _field(tt, "kind"):
+        cls = plugins.terms.get(kind)
+    with _field(tt):
+        term = cls.from_table(tt, lambda table, key: _node_selection(table, key, model.mesh))
+    tt.finish()
+    with _field(tt):
+        model.add_term(term)
 
 
 def _times(tt: Table) -> np.ndarray:

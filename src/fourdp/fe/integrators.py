@@ -76,7 +76,8 @@ class _Implicit:
         self.dim = model.mesh.dim
         self.ndof = model.mesh.n_dofs
         cons = model.constraints
-        self.auto_support = (not cons.groups) and not options.inertia
+        self.auto_support = (not cons.groups) and not options.inertia and \
+            not any(term.supports for term in model.terms)
         if self.auto_support:
             cons = model.rigid_body_supports()
         self.cons = cons
@@ -107,6 +108,7 @@ class _Implicit:
             gmap[self.free] = self.order
             self.lu_options = dict(permc_spec="NATURAL", diag_pivot_thresh=0.0,
                                    options=dict(SymmetricMode=True))
+        self.gmap = gmap                              # dof → solver row (−1: eliminated)
         self.pattern = Pattern(gmap[model.edofs], self.free.size, self.A)
         self.inertia = options.inertia
         if self.inertia:
@@ -117,6 +119,13 @@ class _Implicit:
         self.L = model.characteristic_length()
         self.stats = dict(steps=0, rejected_error=0, rejected_newton=0, newton_iterations=0,
                           factorizations=0, auto_support=self.auto_support)
+
+    def _term_matrix(self, rows, cols, vals, shape):
+        """Term tangent triplets (global dofs) in the solver's numbering; rows or columns
+        of eliminated dofs drop out."""
+        r, c = self.gmap[rows], self.gmap[cols]
+        keep = (r >= 0) & (c >= 0)
+        return sp.csc_matrix((vals[keep], (r[keep], c[keep])), shape=shape)
 
     def solve_step(self, t, dt, order, hist, tol):
         """Newton for the state at time t; ``hist`` holds the previous states. Returns
@@ -148,6 +157,9 @@ class _Implicit:
                 v = a0 * u + h_u
                 R += self.M @ (a0 * v + h_v)
                 extra = (self.mass_map[0], self.mass_map[1] * a0 * a0)
+            if m.terms:
+                Rt, ti, tj, tv = m.term_residual(u, t)
+                R += Rt
             Rf = np.empty(free.size)
             Rf[self.order] = R[free]              # into the solver's dof order
             if self.ncon:
@@ -158,6 +170,8 @@ class _Implicit:
             if not np.all(np.isfinite(rhs)):
                 return None
             K = self.pattern.fill(m.tangent_blocks(F, S, lam_t, mu_t), extra)
+            if m.terms and tv.size:
+                K = K + self._term_matrix(ti, tj, tv, K.shape)
             try:
                 delta = spla.splu(K, **self.lu_options).solve(rhs)
             except RuntimeError:          # exactly singular: treat as a failed step
@@ -323,6 +337,8 @@ def _paper(model, times, opt, progress):
         Edot = model.strain_rate(F, v.reshape(-1, dim))
         S = model.stress(st, E, Edot - st.e4_rate[:, None], st.zz_rate)
         f = model.external_force(t, lumped=True) - model.internal_force(F, S)
+        if model.terms:
+            f -= model.term_residual(u, t)[0]
         if ncon:
             b, db = cons.rhs(t), cons.rhs_rate(t)
             C = -2.0 * alpha * (A.T @ v - db) - alpha * alpha * (A.T @ u - b)

@@ -77,6 +77,7 @@ class Model:
         self.constraints = Constraints(mesh.dim)
         self.loads = Loads()
         self.fixed_part: np.ndarray | None = None     # node indices of a "fixed part"
+        self.terms: list = []                         # extra physics (fourdp.fe.terms)
         self._cache: dict = {}
 
     # -- building -----------------------------------------------------------------------
@@ -108,6 +109,26 @@ class Model:
         axes = list(range(self.mesh.dim)) if axes is None else list(axes)
         self.constraints.tie(self._nodes(nodes_a), self._nodes(nodes_b), axes, label)
         self._cache.clear()
+
+    def add_term(self, term) -> None:
+        """Add a physics term (springs, contact, … see :mod:`fourdp.fe.terms`)."""
+        term.setup(self)
+        self.terms.append(term)
+        self._cache.clear()
+
+    def term_residual(self, u: np.ndarray, t: float):
+        """Sum of the terms' residuals and their tangent triplets (rows, cols, values)."""
+        R = np.zeros(self.mesh.n_dofs)
+        rows, cols, vals = [], [], []
+        for term in self.terms:
+            r, i, j, v = term.evaluate(u, t)
+            R += r
+            rows.append(i)
+            cols.append(j)
+            vals.append(v)
+        if not rows:
+            return R, np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0)
+        return R, np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
 
     def add_gravity(self, g) -> None:
         self.loads.gravity = np.asarray(g, float)

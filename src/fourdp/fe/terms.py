@@ -1,0 +1,41 @@
+"""Extra terms of the equations of motion: springs, contact penalties — physics plugins.
+
+A term adds R_term(u, t) to the residual (f_int − f_ext + R_term = 0) and its tangent
+∂R_term/∂u. It is what a plugin author writes to add a piece of physics the element
+does not have (a compliant clamp, a rigid obstacle), and what the diagnosis library adds
+to a model to test whether that physics explains a recording. Terms work on the whole
+dof vector (node-major: node n, axis i → n·dim + i) and return the tangent as COO
+triplets, so the integrators can add them to any matrix layout.
+"""
+
+from __future__ import annotations
+
+from typing import ClassVar
+
+import numpy as np
+
+
+class Term:
+    """Base class: ``setup`` once per model, then ``evaluate`` at every Newton iterate."""
+
+    kind: ClassVar[str] = ""
+    #: True when the term holds the part in place (a support), so a free part needs no
+    #: automatic isostatic support
+    supports: ClassVar[bool] = False
+
+    def setup(self, model) -> None:
+        self.dim = model.mesh.dim
+        self.X = model.mesh.X
+
+    def evaluate(self, u: np.ndarray, t: float):
+        """(R (ndof,), rows, cols, values): the residual and its tangent as triplets."""
+        raise NotImplementedError
+
+    def energy(self, u: np.ndarray, t: float) -> float:
+        return 0.0
+
+    @classmethod
+    def from_table(cls, table, select_nodes) -> "Term":
+        """Build from a ``[[terms]]`` table; ``select_nodes(table, key)`` resolves a node
+        selection (set name, box or fraction) exactly as constraints do."""
+        raise NotImplementedError
