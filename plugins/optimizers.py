@@ -31,19 +31,7 @@ class BoundedScalar(Optimizer):
     description = "golden section + parabolic interpolation (MATLAB fminbnd)"
     max_variables = 1
 
-    def __init__(self, xtol: float = 1e-4, max_evaluations: int = 500):
-        super().__init__(xtol=xtol, max_evaluations=max_evaluations)
-        self.xtol = xtol
-        self.max_evaluations = max_evaluations
-
-    @classmethod
-    def from_table(cls, table):
-        if table is None:
-            return cls()
-        obj = cls(xtol=table.number("xtol", 1e-4, positive=True),
-                  max_evaluations=table.integer("max_evaluations", 500, minimum=3))
-        table.finish()
-        return obj
+    defaults = {"xtol": 1e-4, "max_evaluations": 500}
 
     def run(self, problem) -> Outcome:
         (lo, hi), = problem.bounds
@@ -58,21 +46,7 @@ class BracketRoot(Optimizer):
     description = "Brent root finding on D_pred − D_target (monotonic metrics), falls back to bounded_scalar"
     max_variables = 1
 
-    def __init__(self, xtol: float = 1e-5, max_evaluations: int = 100, signed: bool = False):
-        super().__init__(xtol=xtol, max_evaluations=max_evaluations, signed=signed)
-        self.xtol = xtol
-        self.max_evaluations = max_evaluations
-        self.signed = signed
-
-    @classmethod
-    def from_table(cls, table):
-        if table is None:
-            return cls()
-        obj = cls(xtol=table.number("xtol", 1e-5, positive=True),
-                  max_evaluations=table.integer("max_evaluations", 100, minimum=3),
-                  signed=table.boolean("signed", False))
-        table.finish()
-        return obj
+    defaults = {"xtol": 1e-5, "max_evaluations": 100, "signed": False}
 
     def _residual(self, problem, x) -> float:
         ev = problem.evaluate([x])
@@ -110,19 +84,7 @@ class NelderMead(Optimizer):
     description = "bounded Nelder–Mead simplex for several variables"
     max_variables = None
 
-    def __init__(self, xtol: float = 1e-4, ftol: float = 1e-10, max_evaluations: int = 400):
-        super().__init__(xtol=xtol, ftol=ftol, max_evaluations=max_evaluations)
-        self.xtol, self.ftol, self.max_evaluations = xtol, ftol, max_evaluations
-
-    @classmethod
-    def from_table(cls, table):
-        if table is None:
-            return cls()
-        obj = cls(xtol=table.number("xtol", 1e-4, positive=True),
-                  ftol=table.number("ftol", 1e-10, positive=True),
-                  max_evaluations=table.integer("max_evaluations", 400, minimum=3))
-        table.finish()
-        return obj
+    defaults = {"xtol": 1e-4, "ftol": 1e-10, "max_evaluations": 400}
 
     def run(self, problem) -> Outcome:
         res = optimize.minimize(problem.objective, problem.x0, method="Nelder-Mead",

@@ -29,16 +29,34 @@ class Optimizer:
     name: ClassVar[str] = ""
     description: ClassVar[str] = ""
     max_variables: ClassVar[int | None] = None
+    #: option name → default; the type of the default is the type the file must give
+    #: (a positive float, an integer ≥ 1, or a boolean)
+    defaults: ClassVar[dict] = {}
 
     def __init__(self, **options):
-        self.options = options
+        unknown = set(options) - set(self.defaults)
+        if unknown:
+            raise TypeError(f"{self.name}: unknown options {sorted(unknown)}")
+        self.options = dict(self.defaults) | options
+        for key, value in self.options.items():
+            setattr(self, key, value)
 
     @classmethod
     def from_table(cls, table: Table | None) -> "Optimizer":
-        """Default: no options. Subclasses read theirs and call ``table.finish()``."""
-        if table is not None:
-            table.finish()
-        return cls()
+        """Read the options named in ``defaults`` from ``[design.optimizer]``; unknown
+        fields are rejected."""
+        if table is None:
+            return cls()
+        options = {}
+        for key, default in cls.defaults.items():
+            if isinstance(default, bool):
+                options[key] = table.boolean(key, default)
+            elif isinstance(default, int):
+                options[key] = table.integer(key, default, minimum=1)
+            else:
+                options[key] = table.number(key, default, positive=True)
+        table.finish(allowed_extra=("name",))
+        return cls(**options)
 
     def run(self, problem) -> Outcome:
         raise NotImplementedError
