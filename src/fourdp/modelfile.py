@@ -11,7 +11,8 @@ so an error in an included file names that file.
     [geometry]   length (mm), layers = [{ name, thickness (mm), material }, ...] bottom up
     [geometry.base]   optional block under the left end: name, length, thickness, material,
                       intervals (through it), intervals_x (along it, of the strip's nx − 1)
-    [mesh]       nodes = [nx, ny], element = "quad9" | "quad4" | "tri3"
+    [mesh]       nodes = [nx, ny], element = "quad9" | "quad4" | "tri3";
+                 3D: nodes = [nx, ny, nz], element = "hex27" | "hex8", [model] width = z extent
     [materials.NAME]  model = a registered material kind, then that kind's fields
     [[constraints]]   kind = "fix" (axes) | "prescribe" (axis, value + ramp or table)
                       | "tie" (with, axes); nodes = set name | { box = [[x0, y0], [x1, y1]] }
@@ -38,7 +39,8 @@ from .fe.mesh import Base, Mesh, strip_mesh
 from .fe.model import Model, SolverOptions
 from .plugins import Plugins, plugin_manager
 
-ELEMENTS = ("quad9", "quad4", "tri3")
+ELEMENTS = ("quad9", "quad4", "tri3", "hex27", "hex8")
+ELEMENTS_3D = ("hex27", "hex8")
 DEFAULT_FRAMES = 11
 
 
@@ -187,10 +189,14 @@ def build_model(data: dict, source: str | Path, plugins: Plugins | None = None) 
     mt = root.table("mesh")
     nodes = _node_counts(mt)
     element = mt.string("element", "quad9", choices=ELEMENTS)
+    if (len(nodes) == 3) != (element in ELEMENTS_3D):
+        raise mt.error("nodes", f"element {element!r} needs {3 if element in ELEMENTS_3D else 2} "
+                       f"node counts, got {list(nodes)}")
     mt.finish()
     with _field(mt, "nodes"):
         mesh = strip_mesh(length, [(n, t) for n, t, _ in layers], nodes=nodes, base=base,
-                          element=element)
+                          element=element,
+                          width=model_kw["width"] if element in ELEMENTS_3D else None)
     model = Model(mesh, **model_kw)
     for layer, _, material in layers:
         model.set_subregion(layer, material)
@@ -263,11 +269,12 @@ def _base(geo: Table, materials: dict, layer_names: list[str]):
     return base, materials[mat]
 
 
-def _node_counts(mt: Table) -> tuple[int, int]:
+def _node_counts(mt: Table) -> tuple[int, ...]:
     nodes = mt.raw("nodes")
-    if not (isinstance(nodes, list) and len(nodes) == 2 and all(
+    if not (isinstance(nodes, list) and len(nodes) in (2, 3) and all(
             isinstance(n, int) and not isinstance(n, bool) and n >= 2 for n in nodes)):
-        raise mt.error("nodes", f"must be two integers >= 2 (nx, ny), got {nodes!r}")
+        raise mt.error("nodes", f"must be two integers >= 2 (nx, ny) — or three (nx, ny, nz) "
+                       f"for a 3D element — got {nodes!r}")
     return tuple(nodes)
 
 
