@@ -54,3 +54,18 @@ def test_fig2_fixed_predicts_the_papers_length_and_bracketing_is_cheaper(plugins
     assert root.x[0] == pytest.approx(34.87, rel=0.03)
     assert abs(root.x[0] - golden.x[0]) < 0.01
     assert root.simulations < golden.simulations
+
+
+def test_paper_triangles_lock_and_shorten_the_fixed_design(plugins):
+    """The paper's own element (tri3), calibrated on the same ring (u∞ = 0.520 in
+    studies/calibrated_tri3.toml, far above quad9's 0.307 — the signature of bending
+    locking: tests/verification/test_convergence.py measures tri3 55% too stiff at 31 × 9),
+    predicts a Fig. 2(c) length more than 15% shorter than the non-locking quad9 one:
+    locking depends on element aspect ratio, so a strain calibrated on the long ring does
+    not carry over to the short fixed strip."""
+    stored = tomllib.loads((STUDIES / "calibrated_tri3.toml").read_text())["materials"]["gel"]
+    assert stored["u_inf"] > 1.5 * 0.307
+    tri = run_design(load_design(STUDIES / "fig2_fixed_tri3.toml", plugins), plugins)
+    quad = run_design(load_design(STUDIES / "fig2_fixed.toml", plugins), plugins)
+    assert tri.reached and quad.reached
+    assert tri.x[0] < 0.85 * quad.x[0]
