@@ -15,11 +15,15 @@ $(STAMP): pyproject.toml
 setup: $(STAMP)
 
 # The paper's Fig. 2: the forward ring, then the inverse design of Fig. 2(c) (a
-# prediction: only the ring's swelling strain is calibrated) and its convergence plots.
+# prediction: only the ring's swelling strain is calibrated) and its convergence plots;
+# then the study of Table 1 and its table. `studyctl run` exits 4 there by design: with
+# the assumed materials h = 2 mm cannot reach l_c = 20 mm (a result, marked in the table).
 demo: $(STAMP)
 	$(VENV)/bin/studyctl simulate studies/fig2b_forward.toml --output runs/fig2b_forward.h5
 	$(VENV)/bin/studyctl design studies/fig2_fixed.toml --output runs/fig2_fixed.h5
 	$(VENV)/bin/studyctl plot runs/fig2_fixed.h5
+	$(VENV)/bin/studyctl run studies/table1.toml || [ $$? -eq 4 ]
+	$(VENV)/bin/studyctl table runs/table1.h5 --csv runs/table1.csv --markdown runs/table1.md
 
 # The whole suite, then the kernel tests again with the JIT off, so that the kernels'
 # Python source is what the NumPy references check (a numba miscompile would differ).
@@ -28,8 +32,13 @@ test: $(STAMP)
 	NUMBA_DISABLE_JIT=1 $(PY) -m pytest -q tests/fe/test_kernels.py
 
 bench: $(STAMP)
+	$(PY) -m pip install -q -e '.[bench]'
 	$(PY) bench/forward.py
 	$(PY) bench/design.py
+	$(PY) bench/study.py
+	$(PY) bench/peer_skfem.py
+	$(PY) bench/gripper_3d_vs_2d.py
+	$(PY) bench/scaling.py
 
 lint: $(STAMP)
 	$(PY) -m compileall -q src plugins bench tests

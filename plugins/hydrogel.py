@@ -3,7 +3,10 @@
 Two ways to give the strain history u_i(t) along the local axes (engineering strain):
 
 * ``swelling = "exponential"``: first-order kinetics u_i(t) = u∞_i (1 − e^(−t/τ)) — the
-  paper's code uses 0.5 (1 − e^(−0.5 t)), i.e. u∞ = 0.5, τ = 2 s;
+  paper's code uses 0.5 (1 − e^(−0.5 t)), i.e. u∞ = 0.5, τ = 2 s. An optional second,
+  slower (or faster) mode ``tau2`` with weight ``weight2`` = w (0 ≤ w ≤ 1, default 0:
+  off) makes it u∞_i [(1 − w)(1 − e^(−t/τ)) + w (1 − e^(−t/τ₂))] — the same final strain,
+  reached in two stages (e.g. a fast surface and a slow bulk uptake);
 * ``swelling = "table"``: a CSV of measurements (``time,u`` for isotropic swelling or
   ``time,u_x,u_y,u_z``), linearly interpolated and held at its last value.
 
@@ -18,6 +21,8 @@ Two ways to give the strain history u_i(t) along the local axes (engineering str
     swelling = "exponential"
     u_inf = 0.307
     tau = 2.0          # s
+    # tau2 = 10.0      # s, optional second time constant
+    # weight2 = 0.3    # its share of u∞
 """
 
 from __future__ import annotations
@@ -34,17 +39,27 @@ from fourdp.errors import UserError
 class Hydrogel(fourdp.Material):
     kind = "hydrogel"
 
-    def __init__(self, name, *, u_inf=(0.5, 0.5, 0.5), tau=2.0, table=None, **common):
+    def __init__(self, name, *, u_inf=(0.5, 0.5, 0.5), tau=2.0, table=None, tau2=None,
+                 weight2=0.0, **common):
         super().__init__(name, **common)
         self.u_inf = np.broadcast_to(np.asarray(u_inf, float), (3,)).copy()
         self.tau = float(tau)
         self.table = table          # (times, strains (nt, 3)) or None
+        self.tau2 = None if tau2 is None else float(tau2)
+        self.weight2 = float(weight2) if tau2 is not None else 0.0
+
+    def _modes(self):
+        """(weight, τ) of the exponential modes."""
+        if self.weight2:
+            return ((1.0 - self.weight2, self.tau), (self.weight2, self.tau2))
+        return ((1.0, self.tau),)
 
     def stimulus_strain(self, t: float) -> np.ndarray:
         if self.table is not None:
             times, strains = self.table
             return np.array([np.interp(t, times, strains[:, i]) for i in range(3)])
-        return self.u_inf * (1.0 - np.exp(-max(t, 0.0) / self.tau))
+        t = max(t, 0.0)
+        return self.u_inf * sum(w * (1.0 - np.exp(-t / tau)) for w, tau in self._modes())
 
     def stimulus_strain_rate(self, t: float) -> np.ndarray:
         if self.table is not None:
@@ -53,7 +68,8 @@ class Hydrogel(fourdp.Material):
             if t >= times[-1] or t < times[0]:
                 return np.zeros(3)
             return (strains[k + 1] - strains[k]) / (times[k + 1] - times[k])
-        return self.u_inf / self.tau * np.exp(-max(t, 0.0) / self.tau)
+        t = max(t, 0.0)
+        return self.u_inf * sum(w / tau * np.exp(-t / tau) for w, tau in self._modes())
 
     @classmethod
     def from_table(cls, name, table, base_dir):
@@ -63,8 +79,15 @@ class Hydrogel(fourdp.Material):
             u_inf = table.vector("u_inf", check=lambda v: v > -1.0, what="> -1")
             if len(u_inf) not in (1, 3):
                 raise table.error("u_inf", "must be one number or three (x, y, z)")
+            tau2 = table.number("tau2", None, positive=True)
+            weight2 = table.number("weight2", 0.0, nonnegative=True)
+            if weight2 > 1.0:
+                raise table.error("weight2", f"must be between 0 and 1, got {weight2:g}")
+            if weight2 > 0.0 and tau2 is None:
+                raise table.error("weight2", "needs tau2 = ... (s), the second time constant")
             obj = cls(name, u_inf=u_inf if len(u_inf) == 3 else u_inf * 3,
-                      tau=table.number("tau", positive=True), **common)
+                      tau=table.number("tau", positive=True), tau2=tau2, weight2=weight2,
+                      **common)
         else:
             path = Path(base_dir) / table.string("file")
             obj = cls(name, table=read_strain_table(path, table), **common)
@@ -75,6 +98,8 @@ class Hydrogel(fourdp.Material):
         d = super().describe()
         if self.table is None:
             d.update(swelling="exponential", u_inf=self.u_inf.tolist(), tau_s=self.tau)
+            if self.weight2:
+                d.update(tau2_s=self.tau2, weight2=self.weight2)
         else:
             d.update(swelling="table", samples=len(self.table[0]))
         return d

@@ -7,8 +7,10 @@
 ``bracket_root``
     For metrics monotonic in the variable: Brent's root finding on D_pred − D_target,
     which needs far fewer simulations than minimising the square. It evaluates both
-    bounds first; without a sign change (target out of reach, or not monotonic) it falls
-    back to ``bounded_scalar`` and says so. With ``signed = true`` it uses the metric's
+    bounds first; without a sign change it looks at the midpoint: monotonic there → the
+    target is out of reach and the closer bound is the answer (3 simulations); otherwise
+    (a minimum inside, like a strip's chord near a closed ring) it falls back to
+    ``bounded_scalar`` and says so. With ``signed = true`` it uses the metric's
     natural sign where it has one (the chord of a strip curling past a ring turns
     negative), which turns a touching minimum into a root — but a root of a different
     quantity: for the free ring the mean signed chord vanishes between the closure of
@@ -59,10 +61,19 @@ class BracketRoot(Optimizer):
             x = lo if r_lo == 0.0 else hi
             return Outcome(np.array([x]), True, "target met at a bound")
         if np.sign(r_lo) == np.sign(r_hi):
+            # out of reach if the residual is monotonic: a midpoint between the two bound
+            # values says so for one more simulation, and the closer bound is the answer
+            r_mid = self._residual(problem, 0.5 * (lo + hi))
+            if np.sign(r_mid) == np.sign(r_lo) and min(r_lo, r_hi) <= r_mid <= max(r_lo, r_hi):
+                x = lo if abs(r_lo) <= abs(r_hi) else hi
+                return Outcome(np.array([x]), True,
+                               "no sign change of D_pred − D_target between the bounds and "
+                               "monotonic through the midpoint: the target is out of reach, "
+                               "the closer bound is the closest design")
             out = BoundedScalar(max_evaluations=self.max_evaluations).run(problem)
-            out.message = ("no sign change of D_pred − D_target between the bounds (target "
-                           "out of reach, or the metric is not monotonic): fell back to "
-                           "bounded_scalar; " + out.message)
+            out.message = ("no sign change of D_pred − D_target between the bounds and not "
+                           "monotonic (a minimum inside?): fell back to bounded_scalar; "
+                           + out.message)
             return out
         x, info = optimize.brentq(lambda x: self._residual(problem, x), lo, hi, xtol=self.xtol,
                                   maxiter=self.max_evaluations, full_output=True,

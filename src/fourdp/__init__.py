@@ -31,8 +31,11 @@ from .results import Result, open_result
 
 __version__ = "0.1.0"
 
+from .study.record import open_study  # noqa: E402  (after __version__: the study records it)
+
 __all__ = [
     "History", "Material", "Mesh", "Metric", "Model", "ModelSpec", "Result", "SolverError",
     "SolverOptions", "Term", "UserError", "build_model", "hookimpl", "load_model", "open_result",
+    "open_study",
     "plugin_manager", "read_model_data", "strip_mesh", "__version__",
 ]

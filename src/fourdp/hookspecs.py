@@ -62,3 +62,19 @@ def fourdp_register_optimizers() -> list[type]:
     evaluation is one forward simulation, recorded by the problem, so the optimiser
     need not count or log anything itself.
     """
+
+
+# --- diagnosing a mismatch with a recording --------------------------------------------
+
+@hookspec
+def fourdp_register_candidates() -> list[type]:
+    """Return candidate-physics classes (subclasses of
+    :class:`fourdp.diagnose.Candidate`).
+
+    A candidate is one piece of physics a model may have left out (gravity, a compliant
+    clamp, a delayed stimulus, …). It declares its parameters with plausible ranges and
+    starting values, says whether it applies to a model, and transforms the model file's
+    merged tables to add that physics at given parameter values; ``studyctl diagnose``
+    fits it to a recording with the FE model in the loop and ranks it against the others.
+    ``name`` is how ``--candidates`` and reports refer to it.
+    """

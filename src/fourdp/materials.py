@@ -20,19 +20,24 @@ class Material:
     """Elastic moduli, viscosity and density, plus a stimulus strain history.
 
     Units: E and viscosity c in MPa and MPa·s, density in tonne/mm³ (water 1e-9).
-    ``orientation_deg`` rotates the local axes (print direction) about z.
+    ``orientation_deg`` rotates the local axes (print direction) about z. ``delay`` (s,
+    ≥ 0) shifts the stimulus onset: the eigenstrain at time t is the one measured at
+    t − delay, held at its onset value before it (the stimulus clock starts at 0).
     """
 
     kind: ClassVar[str] = ""
 
     def __init__(self, name: str, E: float, nu: float, viscosity: float = 0.0,
-                 density: float = 1e-9, orientation_deg: float = 0.0):
+                 density: float = 1e-9, orientation_deg: float = 0.0, delay: float = 0.0):
         self.name = name
         self.E = float(E)
         self.nu = float(nu)
         self.viscosity = float(viscosity)
         self.density = float(density)
         self.orientation_deg = float(orientation_deg)
+        if delay < 0:
+            raise ValueError(f"delay must be >= 0, got {delay:g}")
+        self.delay = float(delay)
 
     # -- what the core asks ---------------------------------------------------------------
     def moduli(self, t: float) -> tuple[float, float, float]:
@@ -50,7 +55,13 @@ class Material:
             / (t + h - max(t - h, 0.0))
 
     def eigenstrain(self, t: float) -> tuple[np.ndarray, np.ndarray]:
-        """Green eigenstrain ε⁴ᴰ = u + ½u² along local axes, and its rate (1 + u) u̇."""
+        """Green eigenstrain ε⁴ᴰ = u + ½u² along local axes, and its rate (1 + u) u̇,
+        with u the free strain at t − delay (held at its onset value u(0) before it)."""
+        if self.delay:
+            t = t - self.delay
+            if t < 0.0:
+                u = np.asarray(self.stimulus_strain(0.0), float)
+                return u + 0.5 * u * u, np.zeros_like(u)
         u = np.asarray(self.stimulus_strain(t), float)
         du = np.asarray(self.stimulus_strain_rate(t), float)
         return u + 0.5 * u * u, (1.0 + u) * du
@@ -66,16 +77,21 @@ class Material:
 
     @staticmethod
     def common_fields(table: Table) -> dict:
-        """E > 0, −1 < ν < 0.5, c ≥ 0, ρ > 0, orientation: checked with clear errors."""
+        """E > 0, −1 < ν < 0.5, c ≥ 0, ρ > 0, orientation, delay ≥ 0 (s): checked with
+        clear errors."""
         return dict(
             E=table.number("E", positive=True),
             nu=table.number("nu", below=0.5, above=-1.0),
             viscosity=table.number("viscosity", 0.0, nonnegative=True),
             density=table.number("density", 1e-9, positive=True),
             orientation_deg=table.number("orientation_deg", 0.0),
+            delay=table.number("delay", 0.0, nonnegative=True),
         )
 
     def describe(self) -> dict:
-        return {"kind": self.kind, "E_MPa": self.E, "nu": self.nu,
-                "viscosity_MPa_s": self.viscosity, "density_t_per_mm3": self.density}
+        d = {"kind": self.kind, "E_MPa": self.E, "nu": self.nu,
+             "viscosity_MPa_s": self.viscosity, "density_t_per_mm3": self.density}
+        if self.delay:
+            d["delay_s"] = self.delay
+        return d
 

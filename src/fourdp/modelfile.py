@@ -34,6 +34,7 @@ import numpy as np
 
 from .config import _MISSING, Table, load_toml
 from .errors import UserError
+from .fe import linsolve
 from .fe.constraints import History, axis_index
 from .fe.mesh import Base, Mesh, strip_mesh
 from .fe.model import Model, SolverOptions
@@ -422,6 +423,7 @@ def _options(st: Table) -> SolverOptions:
         max_newton=st.integer("max_newton", d.max_newton, minimum=1),
         baumgarte_alpha=st.number("baumgarte_alpha", d.baumgarte_alpha, nonnegative=True),
         max_steps=st.integer("max_steps", d.max_steps, minimum=1),
+        linear_solver=st.string("linear_solver", d.linear_solver, choices=linsolve.NAMES),
     )
     st.finish()
     return options

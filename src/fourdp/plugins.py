@@ -66,6 +66,7 @@ class Plugins:
         self.metrics = self._collect("metric", "name", "fourdp_register_metrics")
         self.optimizers = self._collect("optimizer", "name", "fourdp_register_optimizers")
         self.terms = self._collect("term", "kind", "fourdp_register_terms")
+        self.candidates = self._collect("candidate", "name", "fourdp_register_candidates")
 
     def _collect(self, kind: str, key: str, hook_name: str) -> Registry:
         """Call the hook one plugin at a time (through pluggy, so ``--trace-hooks`` sees

@@ -24,6 +24,25 @@ VARIABLES: dict[str, tuple[tuple[str, ...], str, str]] = {
     "newton_iterations": (("iteration",), "1", "Newton iterations of the forward simulation"),
     "final_position": (("iteration", "node", "axis"), "mm", "nodal positions at the final time"),
     "as_printed_position": (("iteration", "node", "axis"), "mm", "as-printed nodal positions of the design"),
+    "signed_metric": (("iteration",), "", "the metric with its natural sign (root finding; unit in the metric attr)"),
+    "history_time": (("iteration", "time"), "s", "output times of the simulation (study histories = true)"),
+    "history_position": (("iteration", "time", "node", "axis"), "mm", "nodal positions at every output time (study histories = true)"),
+    # one entry per case of a design study; in a study record (fourdp.open_study) every
+    # variable, these and the ones above, gets the sweep's dims in front: (h, target, ...)
+    "case": ((), "", "key of the case's group in the study record (cases/<key>)"),
+    "status": ((), "", "case status: pending, running, done or failed"),
+    "failure": ((), "", "why a failed case failed: out_of_reach, solver or error"),
+    "reason": ((), "", "one-line reason of a failure, or the optimiser's message"),
+    "optimum": (("variable",), "", "best design found (the closest one when out of reach); units per variable"),
+    "optimum_metric": ((), "", "D_pred at the optimum (unit in the metric attr)"),
+    "design_target": ((), "", "D_target of the case (unit in the metric attr)"),
+    "error": ((), "", "D_pred − D_target at the optimum (unit in the metric attr)"),
+    "simulations": ((), "1", "forward simulations the case used"),
+    "reached": ((), "1", "1 when |D_pred − D_target| ≤ tolerance, else 0"),
+    "converged": ((), "1", "1 when the optimiser met its own criterion, else 0"),
+    "case_wall_time": ((), "s", "simulation wall time of the case, summed over its iterations"),
+    "n_nodes": ((), "1", "nodes of the case's mesh (the node dim is padded with NaN to the largest)"),
+    "iterations": ((), "1", "evaluations recorded for the case (the iteration dim is padded with NaN)"),
 }
 
 AXIS_NAMES = ("x", "y", "z")

@@ -137,17 +137,24 @@ def test_bracket_root_finds_the_root_in_fewer_simulations(f, lo, hi, target, roo
     assert p.simulations < q.simulations, (p.simulations, q.simulations)
 
 
-def test_bracket_root_without_sign_change_falls_back():
-    """exp(x) < 100 on [0, 3]: no root; bracket_root says so and returns bounded_scalar's
-    answer (the upper bound), after the two bound evaluations."""
+def test_bracket_root_out_of_reach_monotonic_returns_the_closer_bound():
+    """exp(x) < 100 on [0, 3]: no root, and monotonic through the midpoint: the target is
+    out of reach and the closest design is the upper bound, after three simulations."""
     p, calls = problem(np.exp, [(0.0, 3.0)], target=100.0)
     out = optimizer("bracket_root").run(p)
+    assert "out of reach" in out.message and FALLBACK not in out.message
+    assert out.x[0] == 3.0 and p.simulations == 3
+    assert_each_point_simulated_once(p, calls)
+
+
+def test_bracket_root_without_sign_change_and_a_minimum_falls_back():
+    """(x − 1)² + 1 > 0 on [0, 3]: no sign change of f − 0 and not monotonic: it falls
+    back to bounded_scalar (fminbnd) and finds the closest point x = 1."""
+    f = lambda x: (x - 1.0) ** 2 + 1.0
+    p, calls = problem(f, [(0.0, 3.0)], target=0.0)
+    out = optimizer("bracket_root").run(p)
     assert FALLBACK in out.message and "no sign change" in out.message
-    q, _ = problem(np.exp, [(0.0, 3.0)], target=100.0)
-    ref = optimizer("bounded_scalar").run(q)
-    assert out.x[0] == pytest.approx(ref.x[0], abs=1e-12)
-    assert 3.0 - 1e-4 < out.x[0] <= 3.0
-    assert p.simulations == q.simulations + 2
+    assert abs(out.x[0] - 1.0) < 1e-3
     assert_each_point_simulated_once(p, calls)
 
 

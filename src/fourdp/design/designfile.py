@@ -10,7 +10,7 @@
     [design.set]                        # optional: model fields fixed for this design
     "time.end" = 30.0
     [[design.variables]]
-    path = "geometry.length"
+    path = "geometry.length"            # or paths = [...]: one value set in several fields
     bounds = [50.0, 100.0]
     initial = 70.0                      # optional (nelder_mead starts there)
 """
@@ -138,11 +138,21 @@ def _plugin_choice(dt: Table, key: str, registry, default: str | None = None):
 
 
 def _variable(vt: Table, model_data: dict) -> Variable:
-    path = vt.string("path")
-    try:
-        paths.get_number(model_data, path)
-    except UserError as exc:
-        raise vt.error("path", exc.message) from None
+    """``path = "..."``, or ``paths = [...]`` for one value set in several fields."""
+    if ("path" in vt) == ("paths" in vt):
+        raise vt.error(None, "needs either path = \"...\" or paths = [\"...\", ...]")
+    if "path" in vt:
+        names = [vt.string("path")]
+    else:
+        names = vt.raw("paths")
+        if not (isinstance(names, list) and names and all(isinstance(n, str) for n in names)):
+            raise vt.error("paths", f"must be a non-empty list of paths, got {names!r}")
+    key = "path" if "path" in vt else "paths"
+    for name in names:
+        try:
+            paths.get_number(model_data, name)
+        except UserError as exc:
+            raise vt.error(key, exc.message) from None
     bounds = vt.vector("bounds", length=2)
     if not bounds[0] < bounds[1]:
         raise vt.error("bounds", f"lower bound must be below the upper one, got {bounds}")
@@ -150,5 +160,5 @@ def _variable(vt: Table, model_data: dict) -> Variable:
     if initial is not None and not bounds[0] <= initial <= bounds[1]:
         raise vt.error("initial", f"{initial:g} lies outside the bounds {bounds}")
     vt.finish()
-    return Variable(path, bounds[0], bounds[1], initial,
-                    unit=_UNITS.get(paths.parse(path)[-1], ""))
+    return Variable(names[0], bounds[0], bounds[1], initial,
+                    unit=_UNITS.get(paths.parse(names[0])[-1], ""), also=tuple(names[1:]))

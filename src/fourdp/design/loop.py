@@ -16,6 +16,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 
+from ..errors import SolverError
 from ..modelfile import build_model
 from ..plugins import Plugins, plugin_manager
 from . import paths, record
@@ -48,21 +49,37 @@ class DesignOutcome:
 
 
 def design_simulator(spec, plugins: Plugins):
-    """x → (metric, signed metric, final positions, stats, model): one forward run."""
+    """x → (metric, signed metric, final positions, stats): one forward run. The model of
+    the last run is ``simulate.last_model``; ``simulate.model_at(x)`` builds one without
+    running it."""
+    def model_at(x):
+        data = paths.with_values(spec.model_data, {p: xi for v, xi in zip(spec.variables, x)
+                                                   for p in v.paths})
+        return build_model(data, spec.model_source, plugins)
+
     def simulate(x):
-        data = paths.with_values(spec.model_data, {v.path: xi for v, xi in zip(spec.variables, x)})
-        ms = build_model(data, spec.model_source, plugins)
-        result = ms.model.simulate(ms.times, ms.options)
+        ms = model_at(x)
+        try:
+            result = ms.model.simulate(ms.times, ms.options)
+        except SolverError as exc:       # say at which design point the solver gave up
+            point = ", ".join(f"{v.name} = {xi:.6g}" for v, xi in zip(spec.variables, x))
+            raise SolverError(f"at {point}: {exc}", time=exc.time) from exc
         metric = spec.metric.evaluate(result.positions, ms.model)[-1]
         signed = spec.metric.evaluate_signed(result.positions, ms.model)[-1]
         simulate.last_model = ms.model
+        simulate.last_result = result
         return metric, signed, result.final, result.stats
     simulate.last_model = None
+    simulate.last_result = None
+    simulate.model_at = model_at
     return simulate
 
 
 def run_design(spec, plugins: Plugins | None = None, record_path: str | Path | None = None,
-               on_evaluation=None) -> DesignOutcome:
+               on_evaluation=None, seed=None) -> DesignOutcome:
+    """Run Algorithm 1. ``on_evaluation(ev)`` sees every evaluation (with
+    ``ev.as_printed`` set); ``seed`` — evaluations of an earlier, interrupted run of the
+    same design — are replayed instead of simulated (:meth:`DesignProblem.seed`)."""
     plugins = plugins or plugin_manager()
     t0 = time.perf_counter()
     simulate = design_simulator(spec, plugins)
@@ -71,18 +88,28 @@ def run_design(spec, plugins: Plugins | None = None, record_path: str | Path | N
 
     def after(ev: Evaluation):
         nonlocal log
-        model = simulate.last_model
+        model = None if ev.replayed else simulate.last_model
+        if ev.as_printed is None:
+            model = model if model is not None else simulate.model_at(ev.x).model
+            ev.as_printed = model.mesh.X
         if h5 is not None:
             if log is None:
+                model = model if model is not None else simulate.model_at(ev.x).model
                 group = h5.require_group("design")
                 record.write_header(group, spec, model.mesh.conn)
                 log = record.IterationLog(group, len(spec.variables), model.mesh.n_nodes,
                                           model.mesh.dim)
-            log.append(ev, model.mesh.X)
+            log.append(ev, ev.as_printed)
         if on_evaluation is not None:
-            on_evaluation(ev)
+            ev.result = None if ev.replayed else simulate.last_result
+            try:
+                on_evaluation(ev)
+            finally:
+                ev.result = None            # the history keeps final shapes only
 
     problem = DesignProblem(spec.variables, spec.target, simulate, on_evaluation=after)
+    if seed:
+        problem.seed(seed)
     try:
         out = spec.optimizer.run(problem)
         best = problem.evaluate(out.x)           # cached: the optimiser's answer

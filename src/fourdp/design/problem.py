@@ -7,9 +7,10 @@ every iteration), and tells the caller after each one (live tables, the HDF5 rec
 
 from __future__ import annotations
 
+import dataclasses
 import time
 from dataclasses import dataclass, field
-from typing import Callable
+from typing import Callable, Iterable
 
 import numpy as np
 
@@ -24,6 +25,13 @@ class Variable:
     upper: float
     initial: float | None = None
     unit: str = ""
+    #: further fields that take the same value (a parameter a model file repeats, like
+    #: the c_g of each EAP layer's material table)
+    also: tuple[str, ...] = ()
+
+    @property
+    def paths(self) -> tuple[str, ...]:
+        return (self.path,) + self.also
 
     @property
     def name(self) -> str:
@@ -53,6 +61,10 @@ class Evaluation:
     stats: dict
     wall_time_s: float
     iteration: int = 0
+    replayed: bool = False   # taken from an earlier run (see DesignProblem.seed), not simulated
+    as_printed: np.ndarray | None = None   # as-printed nodal positions of the design (nn, dim)
+    #: the forward Result (every output time) while ``on_evaluation`` runs, then dropped
+    result: object | None = None
 
 
 @dataclass
@@ -65,6 +77,7 @@ class DesignProblem:
     on_evaluation: Callable[[Evaluation], None] | None = None
     history: list[Evaluation] = field(default_factory=list)
     _cache: dict = field(default_factory=dict)
+    _seeded: dict = field(default_factory=dict)
 
     @property
     def bounds(self) -> np.ndarray:
@@ -78,16 +91,36 @@ class DesignProblem:
     def simulations(self) -> int:
         return len(self.history)
 
+    @property
+    def replayed(self) -> int:
+        """How many evaluations of the history came from :meth:`seed`, not a simulation."""
+        return sum(ev.replayed for ev in self.history)
+
+    def seed(self, evaluations: Iterable[Evaluation]) -> None:
+        """Evaluations made earlier (a study resumed after a crash): when the optimiser asks
+        for one of these points, the recorded result is used instead of simulating, and it
+        enters the history (and ``on_evaluation``) as if just made, marked ``replayed``. A
+        deterministic optimiser then retraces its earlier path without re-simulating."""
+        for ev in evaluations:
+            x = np.atleast_1d(np.asarray(ev.x, float))
+            self._seeded[tuple(np.round(x, 12))] = ev
+
     def evaluate(self, x) -> Evaluation:
         x = np.atleast_1d(np.asarray(x, float))
         key = tuple(np.round(x, 12))
         if key in self._cache:
             return self._cache[key]
-        t0 = time.perf_counter()
-        metric, signed, positions, stats = self.simulate(x)
-        ev = Evaluation(x.copy(), float(metric), float(signed),
-                        float((metric - self.target) ** 2), positions, stats,
-                        time.perf_counter() - t0, iteration=len(self.history))
+        seeded = self._seeded.pop(key, None)
+        if seeded is not None:
+            ev = dataclasses.replace(seeded, x=x.copy(), iteration=len(self.history),
+                                     objective=float((seeded.metric - self.target) ** 2),
+                                     replayed=True)
+        else:
+            t0 = time.perf_counter()
+            metric, signed, positions, stats = self.simulate(x)
+            ev = Evaluation(x.copy(), float(metric), float(signed),
+                            float((metric - self.target) ** 2), positions, stats,
+                            time.perf_counter() - t0, iteration=len(self.history))
         self._cache[key] = ev
         self.history.append(ev)
         if self.on_evaluation is not None:

@@ -52,11 +52,22 @@ class IterationLog:
             d[n] = value
         self.group.file.flush()
 
+    def extend(self, rows: dict[str, np.ndarray]) -> None:
+        """Append a block of rows at once: ``rows[name]`` has one entry per evaluation for
+        every name of the log (a study record writes a whole case this way)."""
+        n, k = self.count, len(rows["metric"])
+        for name in _ROWS:
+            d = self.group[name]
+            d.resize(n + k, axis=0)
+            if k:
+                d[n:] = np.asarray(rows[name], float).reshape((k,) + d.shape[1:])
+        self.group.file.flush()
 
-def write_header(group: h5py.Group, spec, connectivity: np.ndarray) -> None:
-    """What the design was: names, units, target, the files' text, connectivity."""
+
+def header_attrs(spec) -> dict:
+    """The attributes :func:`write_header` writes (a study stores them per case)."""
     from .. import __version__
-    group.attrs.update({
+    return {
         "name": spec.name, "metric_name": spec.metric_name,
         "metric_unit": type(spec.metric).unit, "target": spec.target,
         "tolerance": spec.tolerance, "optimizer": spec.optimizer_name,
@@ -65,17 +76,27 @@ def write_header(group: h5py.Group, spec, connectivity: np.ndarray) -> None:
         "variable_units": json.dumps([v.unit for v in spec.variables]),
         "bounds": json.dumps([[v.lower, v.upper] for v in spec.variables]),
         "design_file": spec.text, "fourdp_version": __version__, "units": "mm, s, N, MPa",
-    })
+    }
+
+
+def write_header(group: h5py.Group, spec, connectivity: np.ndarray) -> None:
+    """What the design was: names, units, target, the files' text, connectivity."""
+    group.attrs.update(header_attrs(spec))
     if "connectivity" not in group:
         group.create_dataset("connectivity", data=connectivity).attrs.update(
             schema.attrs("connectivity"))
 
 
+def outcome_attrs(outcome) -> dict:
+    """The attributes :func:`write_outcome` writes (a study stores them per case)."""
+    return {"optimum": json.dumps(list(map(float, outcome.x))),
+            "optimum_metric": float(outcome.metric), "converged": bool(outcome.converged),
+            "reached": bool(outcome.reached), "message": outcome.message,
+            "simulations": int(outcome.simulations), "wall_time_s": float(outcome.wall_time_s)}
+
+
 def write_outcome(group: h5py.Group, outcome) -> None:
-    group.attrs.update({"optimum": json.dumps(list(map(float, outcome.x))),
-                        "optimum_metric": outcome.metric, "converged": outcome.converged,
-                        "reached": outcome.reached, "message": outcome.message,
-                        "simulations": outcome.simulations, "wall_time_s": outcome.wall_time_s})
+    group.attrs.update(outcome_attrs(outcome))
     group.file.flush()
 
 

@@ -25,10 +25,10 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from scipy.integrate import RK23
-from scipy.sparse.csgraph import reverse_cuthill_mckee
 
 from ..errors import SolverError, UserError
 from ..results import Result
+from . import linsolve
 from .assembly import Pattern
 
 
@@ -66,8 +66,10 @@ class _Implicit:
     """State and one time step of the implicit integrator.
 
     Fixed and prescribed dofs are eliminated (their values are set, their rows dropped),
-    ties are kept as Lagrange-multiplier rows. Without ties the matrix is symmetric and
-    SuperLU runs in symmetric mode on a minimum-degree ordering of K + Kᵀ.
+    ties are kept as Lagrange-multiplier rows. Each Newton iteration's linear solve is a
+    :mod:`fourdp.fe.linsolve` strategy (``options.linear_solver``, by default picked by size
+    and dimension); ``stats`` adds the time spent assembling (residual and tangent) and in
+    the linear solves.
     """
 
     def __init__(self, model, options):
@@ -93,21 +95,13 @@ class _Implicit:
             raise UserError("a tie involves a fixed or prescribed dof; tie free dofs only")
         self.A = sp.csr_matrix(A[self.free]) if A.shape[1] else None
         self.ncon = A.shape[1]
-        if self.ncon:
-            self.order = np.arange(self.free.size)
-            self.lu_options = {}
-        else:
-            # symmetric, no multipliers: number the free dofs once by reverse Cuthill–McKee
-            # and let SuperLU factorise in that order (no ordering cost per Newton step;
-            # measured faster than its own minimum-degree orderings on strips)
-            probe = Pattern(gmap[model.edofs], self.free.size, None)
-            K0 = sp.csc_matrix((np.ones(probe.nnz), probe.indices, probe.indptr))
-            rcm = reverse_cuthill_mckee(K0.tocsr(), symmetric_mode=True)
-            self.order = np.empty_like(rcm)
-            self.order[rcm] = np.arange(rcm.size)     # free dof k → row order[k]
-            gmap[self.free] = self.order
-            self.lu_options = dict(permc_spec="NATURAL", diag_pivot_thresh=0.0,
-                                   options=dict(SymmetricMode=True))
+        # the linear solver (fourdp.fe.linsolve) numbers the free dofs once, before the
+        # pattern is built (a band ordering then costs nothing per Newton iteration)
+        self.linear = linsolve.make(options.linear_solver, self.free.size + self.ncon,
+                                    self.dim, bordered=bool(self.ncon))
+        order = None if self.ncon else self.linear.numbering(gmap[model.edofs], self.free.size)
+        self.order = np.arange(self.free.size) if order is None else order
+        gmap[self.free] = self.order                  # free dof k → row order[k]
         self.gmap = gmap                              # dof → solver row (−1: eliminated)
         self.pattern = Pattern(gmap[model.edofs], self.free.size, self.A)
         self.inertia = options.inertia
@@ -118,7 +112,9 @@ class _Implicit:
                 (Mf.data, (self.order[Mf.row], self.order[Mf.col])), shape=Mf.shape))
         self.L = model.characteristic_length()
         self.stats = dict(steps=0, rejected_error=0, rejected_newton=0, newton_iterations=0,
-                          factorizations=0, auto_support=self.auto_support)
+                          factorizations=0, auto_support=self.auto_support,
+                          linear_solver=self.linear.name, unknowns=self.free.size + self.ncon,
+                          time_assembly_s=0.0, time_linear_solve_s=0.0)
 
     def _term_matrix(self, rows, cols, vals, shape):
         """Term tangent triplets (global dofs) in the solver's numbering; rows or columns
@@ -148,6 +144,7 @@ class _Implicit:
         free = self.free
         prev_step = np.inf
         for it in range(1, self.opt.max_newton + 1):
+            t_asm = _time.perf_counter()
             F, E = m.kinematics(u.reshape(-1, self.dim))
             eve = E - st.e4[:, None]
             S = m.stress(st, E, a0 * eve + h_eve, zz_rate)
@@ -170,12 +167,19 @@ class _Implicit:
             if not np.all(np.isfinite(rhs)):
                 return None
             K = self.pattern.fill(m.tangent_blocks(F, S, lam_t, mu_t), extra)
+            symmetric = True
             if m.terms and tv.size:
-                K = K + self._term_matrix(ti, tj, tv, K.shape)
+                Kt = self._term_matrix(ti, tj, tv, K.shape)
+                symmetric = abs(Kt - Kt.T).max() <= 1e-12 * abs(Kt).max()
+                K = K + Kt
+            t_sol = _time.perf_counter()
+            self.stats["time_assembly_s"] += t_sol - t_asm
             try:
-                delta = spla.splu(K, **self.lu_options).solve(rhs)
-            except RuntimeError:          # exactly singular: treat as a failed step
+                delta = self.linear.solve(K, rhs, symmetric=symmetric)
+            except linsolve.SingularMatrix:   # a zero pivot: treat as a failed step
                 return None
+            finally:
+                self.stats["time_linear_solve_s"] += _time.perf_counter() - t_sol
             self.stats["factorizations"] += 1
             if not np.all(np.isfinite(delta)):
                 return None

@@ -7,19 +7,68 @@ the shape-function gradients ``dNdX`` (nel, nq, nen, dim) and the weights ``wdet
 f = ∫ F S ∇N dV with S the second Piola–Kirchhoff stress.
 
 :mod:`tests.fe.test_kernels` checks every kernel against a slow NumPy reference.
+
+Kernels that write per element (``deformation``, ``green_strain_rate``,
+``tangent_blocks``) loop over elements with ``prange``: each element's arithmetic is the
+serial one, so the results do not depend on the thread count; a thin wrapper of the same
+name gives them all threads only at large sizes (:data:`PARALLEL_WORK`). The scattering kernels
+(``internal_force``, ``scatter_add``) stay serial: parallel scattering would race or
+change the order of the sums.
 """
 
 from __future__ import annotations
 
+import numba
 import numpy as np
-from numba import njit
+from numba import njit, prange
+
+#: element work (elements × quadrature points × nodes per element) from which the
+#: per-element kernels use all threads. Below it they run on one: a parallel region costs
+#: a few ms when the cores are shared (measured: the 31 × 9 strip ran 6× slower on two
+#: busy cores), more than the whole kernel at that size.
+PARALLEL_WORK = 200_000
 
 
-@njit(cache=True)
+def _threads(dNdX) -> int:
+    nel, nq, nen, _ = dNdX.shape
+    return numba.config.NUMBA_NUM_THREADS if nel * nq * nen >= PARALLEL_WORK else 1
+
+
+def _run(kernel, dNdX, *args) -> None:
+    """Call a ``prange`` kernel with the thread count its size deserves."""
+    n = _threads(dNdX)
+    if numba.config.DISABLE_JIT or n == numba.get_num_threads():
+        kernel(*args)
+        return
+    old = numba.get_num_threads()
+    numba.set_num_threads(n)
+    try:
+        kernel(*args)
+    finally:
+        numba.set_num_threads(old)
+
+
 def deformation(u, conn, dNdX, F, E):
     """Fill F and the Green strain E (nel, nq, dim, dim) from nodal displacements u (nn, dim)."""
+    _run(_deformation, dNdX, u, conn, dNdX, F, E)
+
+
+def green_strain_rate(v, conn, dNdX, F, Edot):
+    """Ė = sym(Fᵀ Ḟ) with Ḟ = ∂v/∂X: the exact rate the explicit integrator needs."""
+    _run(_green_strain_rate, dNdX, v, conn, dNdX, F, Edot)
+
+
+def tangent_blocks(F, S, dNdX, wdet, lam, mu, Ke):
+    """Element tangents Ke (nel, nen·dim, nen·dim) of the St. Venant–Kirchhoff law with
+    effective Lamé constants lam, mu (nel,); see :func:`_tangent_blocks`."""
+    _run(_tangent_blocks, dNdX, F, S, dNdX, wdet, lam, mu, Ke)
+
+
+@njit(cache=True, parallel=True)
+def _deformation(u, conn, dNdX, F, E):
+    """Fill F and the Green strain E (nel, nq, dim, dim) from nodal displacements u (nn, dim)."""
     nel, nq, nen, dim = dNdX.shape
-    for e in range(nel):
+    for e in prange(nel):
         for q in range(nq):
             for i in range(dim):
                 for J in range(dim):
@@ -38,12 +87,12 @@ def deformation(u, conn, dNdX, F, E):
                     E[e, q, I, J] = 0.5 * (s - (1.0 if I == J else 0.0))
 
 
-@njit(cache=True)
-def green_strain_rate(v, conn, dNdX, F, Edot):
+@njit(cache=True, parallel=True)
+def _green_strain_rate(v, conn, dNdX, F, Edot):
     """Ė = sym(Fᵀ Ḟ) with Ḟ = ∂v/∂X: the exact rate the explicit integrator needs."""
     nel, nq, nen, dim = dNdX.shape
-    Fdot = np.zeros((dim, dim))
-    for e in range(nel):
+    for e in prange(nel):
+        Fdot = np.zeros((dim, dim))              # per element: elements run in parallel
         for q in range(nq):
             Fdot[:, :] = 0.0
             for a in range(nen):
@@ -82,8 +131,8 @@ def internal_force(F, S, conn, dNdX, wdet, f):
                     f[n, i] += s
 
 
-@njit(cache=True)
-def tangent_blocks(F, S, dNdX, wdet, lam, mu, Ke):
+@njit(cache=True, parallel=True)
+def _tangent_blocks(F, S, dNdX, wdet, lam, mu, Ke):
     """Element tangents Ke (nel, nen·dim, nen·dim) for an isotropic St. Venant–Kirchhoff
     law with effective Lamé constants lam, mu (nel,) (viscosity folds in as a factor).
 
@@ -91,15 +140,16 @@ def tangent_blocks(F, S, dNdX, wdet, lam, mu, Ke):
     λ b_a⊗b_b + μ[(FFᵀ)(g_a·g_b) + b_b⊗b_a], the geometric part (g_aᵀ S g_b) I.
     Dof order inside an element: node-major, (a, i) → a·dim + i. The tangent is
     symmetric, so only blocks c ≥ a are summed (in a local buffer) and then mirrored.
+    Elements run in parallel (``prange``), each with its own buffers, so the sums and
+    their order are those of a serial loop.
     """
     nel, nq, nen, dim = dNdX.shape
     n = nen * dim
-    b = np.zeros((nen, dim))
-    FFt = np.zeros((dim, dim))
-    Sg = np.zeros((nen, dim))
-    K = np.zeros((n, n))
-    for e in range(nel):
-        K[:, :] = 0.0
+    for e in prange(nel):
+        b = np.zeros((nen, dim))
+        FFt = np.zeros((dim, dim))
+        Sg = np.zeros((nen, dim))
+        K = np.zeros((n, n))
         for q in range(nq):
             w = wdet[e, q]
             la = lam[e] * w

@@ -44,6 +44,7 @@ class SolverOptions:
     max_newton: int = 15
     baumgarte_alpha: float = 2000.0
     max_steps: int = 100000
+    linear_solver: str = "auto"       # implicit: a fourdp.fe.linsolve strategy, or by size
 
 
 @dataclass

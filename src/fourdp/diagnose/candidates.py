@@ -1,0 +1,410 @@
+"""Candidate missing physics, and fitting one to a recording with the FE in the loop.
+
+A candidate plugin subclasses :class:`Candidate`: it says whether it applies to a model,
+declares a few :class:`Parameter` s with plausible ranges and starting values, and
+transforms the model file's merged tables (:func:`fourdp.read_model_data`) into those of
+a model that has the physics, at given parameter values. Nothing else: the fit, the
+ranking and the report are the same for every candidate.
+
+    class Gravity(Candidate):
+        name = "gravity"
+        title = "gravity (self-weight)"
+        def parameters(self, ctx):
+            return [Parameter("g", "mm/s²", 0.0, 2 * 9810.0, 9810.0, nominal=0.0)]
+        def apply(self, data, values, ctx):
+            data.setdefault("loads", []).append({"kind": "gravity", "g": [0.0, -values["g"]]})
+            return data
+
+:func:`fit` minimises Σ((x_rec − x_sim(θ)) / σ)² over the parameters θ inside their
+bounds: bounded trust-region least squares (``scipy.optimize.least_squares``, TRF) on
+parameters mapped to [0, 1] (log-uniformly when a range spans decades), the Jacobian by
+forward differences of whole simulations (steps of 2% of the range, well above the
+solver's own tolerance), started from the best of a short scan of the range and from
+warm starts (a previous fit), with a budget of simulations. The parameters' standard
+errors come from the Jacobian at the optimum, cov = (JᵀJ)⁻¹ · max(1, χ²/(n − k)).
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+import time as _time
+from dataclasses import dataclass, field
+from typing import ClassVar
+
+import numpy as np
+from scipy.optimize import least_squares
+
+from .residuals import Observations, Simulated, Simulator, rms
+
+#: forward-difference step in the normalised parameter (fraction of the range)
+DIFF_STEP = 0.02
+#: stop when a step moves the parameters by less than this fraction of their range …
+XTOL = 2e-3
+#: … or lowers χ² by less than this fraction (immaterial to any ranking)
+FTOL = 1e-3
+
+
+@dataclass(frozen=True)
+class Parameter:
+    """One parameter of a candidate: unit, plausible range, start and nominal value.
+
+    ``nominal`` is the value at which the candidate's model is the nominal model
+    (``None`` when it is only reached in a limit, such as an infinitely stiff clamp);
+    ``log`` maps the range log-uniformly (for ranges spanning decades).
+    """
+
+    name: str
+    unit: str
+    lower: float
+    upper: float
+    start: float
+    log: bool = False
+    nominal: float | None = None
+    description: str = ""
+
+    def __post_init__(self):
+        if not self.lower < self.upper:
+            raise ValueError(f"parameter {self.name}: lower must be < upper")
+        if self.log and self.lower <= 0:
+            raise ValueError(f"parameter {self.name}: a log range needs lower > 0")
+
+    def to_unit(self, value: float) -> float:
+        """Parameter value → normalised z in [0, 1]."""
+        v = min(max(float(value), self.lower), self.upper)
+        if self.log:
+            return math.log(v / self.lower) / math.log(self.upper / self.lower)
+        return (v - self.lower) / (self.upper - self.lower)
+
+    def from_unit(self, z: float) -> float:
+        z = min(max(float(z), 0.0), 1.0)
+        if self.log:
+            return self.lower * (self.upper / self.lower) ** z
+        return self.lower + z * (self.upper - self.lower)
+
+    def derivative(self, z: float) -> float:
+        """dθ/dz, to carry uncertainties from z to the parameter's unit."""
+        if self.log:
+            return self.from_unit(z) * math.log(self.upper / self.lower)
+        return self.upper - self.lower
+
+
+@dataclass
+class ModelContext:
+    """What candidates may know about the nominal model and the recording."""
+
+    data: dict                       # the model file's merged tables (do not modify)
+    source: object                   # the model file's path
+    spec: object                     # the nominal ModelSpec
+    plugins: object
+    active: list[str]                # materials with a stimulus strain (data keys)
+    t_start: float                   # s, first recorded frame
+    t_end: float                     # s, last recorded frame
+    recording: object = None
+
+    @property
+    def model(self):
+        return self.spec.model
+
+    @property
+    def span(self) -> float:
+        return max(self.t_end - max(self.t_start, 0.0), 1e-9)
+
+    def active_in(self, data: dict) -> list[str]:
+        """The active materials of ``data`` — the nominal ones and copies a candidate made
+        of them (named ``<material>__<suffix>``)."""
+        return [name for name in data.get("materials", {})
+                if name in self.active or name.split("__")[0] in self.active]
+
+    def active_layers(self, data: dict) -> list[int]:
+        """Indices of ``geometry.layers`` made of an active material."""
+        active = set(self.active_in(data))
+        return [i for i, layer in enumerate(data["geometry"]["layers"])
+                if layer.get("material") in active]
+
+    def stiffness_scale(self) -> float:
+        """E·width (N/mm) of the stiffest material: a natural scale for supports."""
+        model = self.model
+        return max(m.E for m in model.materials) * (model.width if model.mesh.dim == 2 else 1.0)
+
+
+class Candidate:
+    """Base class of candidate missing physics (a ``fourdp_register_candidates`` plugin).
+
+    ``name`` is the registry key, ``title`` the physics in a few plain words,
+    ``explanation`` one sentence saying what the model left out, and ``measurement``
+    what independent measurement would pin the candidate down.
+    """
+
+    name: ClassVar[str] = ""
+    title: ClassVar[str] = ""
+    explanation: ClassVar[str] = ""
+    measurement: ClassVar[str] = ""
+    #: order of application when candidates are combined (tables split last)
+    order: ClassVar[int] = 0
+
+    def applies(self, ctx: ModelContext) -> str | None:
+        """None when the candidate applies to this model, else the reason it does not."""
+        return None
+
+    def parameters(self, ctx: ModelContext) -> list[Parameter]:
+        raise NotImplementedError
+
+    def apply(self, data: dict, values: dict[str, float], ctx: ModelContext) -> dict:
+        """Return model tables with the physics added at ``values`` ({name: value}).
+        ``data`` is a private deep copy: modify it in place and return it."""
+        raise NotImplementedError
+
+    def note(self, ctx: ModelContext) -> str:
+        """Anything the report should say about how the candidate was built."""
+        return ""
+
+    def describe(self, values: dict[str, float]) -> str:
+        """The fitted physics in plain words (default: the parameter values)."""
+        return ", ".join(f"{k} = {v:.4g}" for k, v in values.items())
+
+
+class Combination(Candidate):
+    """Two (or more) candidates at once: parameters prefixed ``name.param``."""
+
+    def __init__(self, parts: list[Candidate]):
+        self.parts = sorted(parts, key=lambda c: c.order)
+        self.name = " + ".join(p.name for p in parts)
+        self.title = " and ".join(p.title for p in parts)
+        self.explanation = " ".join(p.explanation for p in parts)
+        self.measurement = " ".join(p.measurement for p in parts)
+
+    def applies(self, ctx):
+        for p in self.parts:
+            why = p.applies(ctx)
+            if why:
+                return why
+        return None
+
+    def parameters(self, ctx):
+        return [Parameter(f"{c.name}.{q.name}", q.unit, q.lower, q.upper, q.start, q.log,
+                          q.nominal, q.description)
+                for c in self.parts for q in c.parameters(ctx)]
+
+    def apply(self, data, values, ctx):
+        for c in self.parts:
+            mine = {k.split(".", 1)[1]: v for k, v in values.items()
+                    if k.split(".", 1)[0] == c.name}
+            data = c.apply(data, mine, ctx)
+        return data
+
+    def note(self, ctx):
+        return " ".join(n for n in (c.note(ctx) for c in self.parts) if n)
+
+    def describe(self, values):
+        return "; ".join(c.describe({k.split(".", 1)[1]: v for k, v in values.items()
+                                     if k.split(".", 1)[0] == c.name}) for c in self.parts)
+
+
+# --- fitting ------------------------------------------------------------------------------
+
+@dataclass
+class Fit:
+    """A candidate fitted to (part of) a recording."""
+
+    name: str
+    title: str
+    values: dict[str, float]
+    errors: dict[str, float]               # 1σ, in the parameters' units (inf: unconstrained)
+    units: dict[str, str]
+    chi2: float                            # Σ (r/σ)² over the fitted observations
+    n: int                                 # observations fitted
+    k: int                                 # parameters fitted
+    rms: float                             # mm
+    simulations: int
+    wall_time: float
+    message: str
+    at_bound: list[str] = field(default_factory=list)
+    simulated: Simulated | None = None     # the best model seen through the markers
+    z: np.ndarray | None = None
+    candidate: Candidate | None = None
+    data: dict | None = None               # the best model's tables
+    heldout: dict | None = None            # filled by the ranking
+    note: str = ""
+    residual: np.ndarray | None = None     # (n,) mm, recorded − simulated
+    jac_mm: np.ndarray | None = None       # (n, k) ∂residual/∂z in mm
+    params: list[Parameter] = field(default_factory=list)
+
+    def rescore(self, sigma: float) -> None:
+        """χ² and the parameters' errors for another noise level σ (mm); the fitted
+        values do not depend on σ."""
+        self.chi2 = float(np.sum((self.residual / sigma) ** 2))
+        if self.params:
+            jac = None if self.jac_mm is None else self.jac_mm / sigma
+            self.errors = _errors(self.params, self.z, jac, self.chi2, self.n)
+
+    @property
+    def aic(self) -> float:
+        return self.chi2 + 2 * self.k
+
+    @property
+    def bic(self) -> float:
+        return self.chi2 + self.k * math.log(max(self.n, 1))
+
+    def row(self) -> dict:
+        return {"candidate": self.name, "title": self.title,
+                "parameters": {k: {"value": v, "error": self.errors.get(k, float("nan")),
+                                   "unit": self.units.get(k, "")} for k, v in self.values.items()},
+                "chi2": self.chi2, "n": self.n, "k": self.k, "aic": self.aic, "bic": self.bic,
+                "rms_mm": self.rms, "simulations": self.simulations,
+                "wall_time_s": self.wall_time, "at_bound": self.at_bound,
+                "heldout": self.heldout, "message": self.message, "note": self.note}
+
+
+class _Budget(Exception):
+    pass
+
+
+def _key(z) -> tuple:
+    return tuple(np.round(np.clip(np.asarray(z, float), 0.0, 1.0), 12))
+
+
+class Objective:
+    """z (normalised parameters) → normalised residuals (r/σ), one simulation each,
+    remembered so that repeated points cost nothing; keeps the best point seen."""
+
+    def __init__(self, candidate: Candidate, params: list[Parameter], ctx: ModelContext,
+                 simulator: Simulator, obs: Observations, sigma: float, budget: int):
+        self.candidate, self.params, self.ctx = candidate, params, ctx
+        self.simulator, self.obs, self.sigma = simulator, obs, sigma
+        self.budget = budget
+        self.cache: dict[tuple, tuple[np.ndarray, Simulated | None, dict]] = {}
+        self.best: tuple[float, np.ndarray] | None = None
+        self.runs = 0
+
+    def values(self, z) -> dict[str, float]:
+        return {p.name: p.from_unit(zi) for p, zi in zip(self.params, z)}
+
+    def tables(self, z) -> dict:
+        return self.candidate.apply(copy.deepcopy(self.ctx.data), self.values(z), self.ctx)
+
+    def __call__(self, z) -> np.ndarray:
+        z = np.clip(np.asarray(z, float), 0.0, 1.0)
+        key = _key(z)
+        if key not in self.cache:
+            if self.runs >= self.budget:
+                raise _Budget()
+            self.runs += 1
+            data = self.tables(z)
+            sim = self.simulator.run(data)
+            if sim is None:       # the solver failed: worse than anything it could reach
+                res = np.full(self.obs.n, 1e3)
+            else:
+                res = self.obs.residual(sim.markers) / self.sigma
+            self.cache[key] = (res, sim, data)
+            chi2 = float(res @ res)
+            if self.best is None or chi2 < self.best[0]:
+                self.best = (chi2, z.copy())
+        return self.cache[key][0]
+
+
+def fit(candidate: Candidate, ctx: ModelContext, simulator: Simulator, obs: Observations,
+        sigma: float, *, starts: list[dict] | None = None, budget: int = 30,
+        scan: int = 3) -> Fit:
+    """Fit ``candidate``'s parameters to observations ``obs`` (noise ``sigma`` mm).
+
+    ``starts`` are warm starts ({name: value}); without them the candidate's start and a
+    scan of ``scan`` points per parameter (one parameter) or along the diagonal (more)
+    are tried and the best begins the least-squares iterations.
+    """
+    t0 = _time.perf_counter()
+    params = candidate.parameters(ctx)
+    k = len(params)
+    sims0 = simulator.simulations
+    f = Objective(candidate, params, ctx, simulator, obs, sigma, budget)
+    message = ""
+    try:
+        if starts:
+            z_starts = [np.array([p.to_unit(s.get(p.name, p.start)) for p in params])
+                        for s in starts]
+        else:
+            z_starts = [np.array([p.to_unit(p.start) for p in params])]
+            if scan:
+                # one parameter: a scan of its range; more: points along the diagonal
+                grid = np.linspace(0.1, 0.9, scan if k == 1 else max(scan - 1, 1))
+                z_starts += [np.full(k, g) for g in grid]
+        chi = []
+        for z in z_starts:
+            r = f(z)
+            chi.append(float(r @ r))
+        z0 = z_starts[int(np.argmin(chi))]
+        # a start on the bound would make the forward difference leave the box
+        z0 = np.clip(z0, 1e-3, 1 - 1e-3)
+        # iterate on w = 1 + z ∈ [1, 2]: scipy's relative step and xtol then act as
+        # absolute fractions of the range, also for a parameter converging to a bound at 0
+        res = least_squares(lambda w: f(w - 1.0), z0 + 1.0, bounds=(np.ones(k), 2 * np.ones(k)),
+                            method="trf", diff_step=DIFF_STEP / 1.5, x_scale=np.ones(k),
+                            xtol=XTOL, ftol=FTOL, gtol=1e-8, max_nfev=budget)
+        message = res.message
+        jac = res.jac
+        z_best = np.clip(res.x - 1.0, 0.0, 1.0)
+    except _Budget:
+        message = f"stopped at the budget of {budget} simulations"
+        jac = None
+        z_best = f.best[1]
+    chi_at = float(f(z_best) @ f(z_best)) if _key(z_best) in f.cache else np.inf
+    if f.best[0] < chi_at:
+        z_best, jac = f.best[1], None
+    resid, sim, data = f.cache[_key(z_best)]
+    chi2 = float(resid @ resid)
+    if jac is None:
+        f.budget = f.runs + k           # the uncertainty needs one more Jacobian
+        jac = _jacobian(f, z_best)
+    values = f.values(z_best)
+    errors = _errors(params, z_best, jac, chi2, obs.n)
+    at_bound = [p.name for p, z in zip(params, z_best) if z <= 1e-3 or z >= 1 - 1e-3]
+    r_mm = resid * sigma
+    return Fit(candidate.name, candidate.title, values, errors,
+               {p.name: p.unit for p in params}, chi2, obs.n, k, rms(r_mm),
+               simulator.simulations - sims0, _time.perf_counter() - t0, message, at_bound,
+               sim, z_best, candidate, data, note=candidate.note(ctx), residual=r_mm,
+               jac_mm=None if jac is None else jac * sigma, params=params)
+
+
+def _jacobian(f: Objective, z: np.ndarray) -> np.ndarray | None:
+    """Forward differences at z (inside the box), or None if the budget is spent."""
+    r0 = f(z)
+    J = np.empty((r0.size, z.size))
+    try:
+        for i in range(z.size):
+            h = DIFF_STEP if z[i] + DIFF_STEP <= 1.0 else -DIFF_STEP
+            zh = z.copy()
+            zh[i] += h
+            J[:, i] = (f(zh) - r0) / h
+    except _Budget:
+        return None
+    return J
+
+
+def _errors(params, z, jac, chi2, n) -> dict[str, float]:
+    """1σ from cov = (JᵀJ)⁻¹ · max(1, χ²/(n − k)); a direction the data do not constrain
+    (a zero eigenvalue of JᵀJ) makes the parameters in it ±inf."""
+    k = len(params)
+    if jac is None or n <= k:
+        return {p.name: float("inf") for p in params}
+    w, V = np.linalg.eigh(jac.T @ jac)
+    scale = max(1.0, chi2 / (n - k))
+    small = w <= 1e-10 * max(float(w.max()), 1e-300)
+    out = {}
+    for i, p in enumerate(params):
+        if np.any(small & (V[i] ** 2 > 1e-6)):
+            out[p.name] = float("inf")
+        else:
+            var = float(np.sum(V[i, ~small] ** 2 / w[~small])) * scale
+            out[p.name] = abs(p.derivative(z[i])) * math.sqrt(var)
+    return out
+
+
+def nominal_fit(simulator: Simulator, ctx: ModelContext, obs: Observations,
+                sigma: float, simulated: Simulated | None = None) -> Fit:
+    """The nominal model as a 'fit' with no parameters (the baseline of the ranking)."""
+    sim = simulated or simulator.run(copy.deepcopy(ctx.data))
+    r = obs.residual(sim.markers)
+    return Fit("nominal", "the model as given (nothing added)", {}, {}, {},
+               float(np.sum((r / sigma) ** 2)), obs.n, 0, rms(r), 1, 0.0, "", [], sim,
+               np.zeros(0), None, ctx.data, residual=r)

@@ -1,0 +1,120 @@
+"""``studyctl diagnose MODEL.toml RECORDING.csv``: the diagnosis on the command line.
+
+The command is defined here and registered on the ``studyctl`` group by the CLI. It
+prints a summary (the verdict, where the mismatch lies, the ranking) on stdout, progress
+on stderr, and writes ``report.md``, ``diagnosis.json`` and PNG figures to ``--out``;
+``--json`` prints exactly one JSON object instead of the summary::
+
+    {"verdict": ..., "parameters": {...}, "rms_before": ..., "rms_after": ...,
+     "noise": ..., "ranking": [...], "distinguishable": ...}
+
+``verdict`` is one of ``nothing_significant`` (the model agrees within the noise),
+``discretisation`` (the residual shrinks with mesh refinement to the noise), ``physics``
+(a candidate — or a pair — explains the mismatch), ``partial`` (it explains part),
+``unexplained`` (significant, but no candidate explains it) or ``undetermined`` (the
+noise level cannot be estimated: give ``--noise``). ``distinguishable`` is false when
+other explanations fit as well (BIC within 6); ``rivals`` names them and ``suggestion``
+says which measurement would tell them apart. Register it on a group with
+``group.add_command(diagnose_command)``.
+
+User errors are :class:`fourdp.UserError` (one line, exit 2, through the group).
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from pathlib import Path
+
+import click
+from rich.console import Console
+from rich.table import Table
+
+from ..plugins import plugin_manager
+
+
+def _plugins(ctx: click.Context):
+    app = ctx.obj
+    plugins = getattr(app, "plugins", None)
+    return plugins if plugins is not None else plugin_manager()
+
+
+@click.command("diagnose")
+@click.argument("model_file", metavar="MODEL.toml", type=click.Path(dir_okay=False))
+@click.argument("recording_file", metavar="RECORDING.csv", type=click.Path(dir_okay=False))
+@click.option("--out", "out_dir", type=click.Path(file_okay=False),
+              help="Report directory (default runs/diagnose_<model name>).")
+@click.option("--json", "as_json", is_flag=True, help="Print one JSON object on stdout.")
+@click.option("--candidates", metavar="A,B,...",
+              help="Candidate physics to try (default: every registered one that applies).")
+@click.option("--noise", type=float, metavar="MM",
+              help="Tracking noise σ per coordinate, mm (default: estimated).")
+@click.option("--no-combine", is_flag=True, help="Do not fit pairs of candidates.")
+@click.option("--no-refine", is_flag=True, help="Skip the discretisation check.")
+@click.option("--budget", type=click.IntRange(4, 500), default=24, show_default=True,
+              help="Simulations per candidate fit.")
+@click.option("--no-figures", is_flag=True, help="Write the Markdown report without PNGs.")
+@click.pass_context
+def diagnose_command(ctx: click.Context, model_file: str, recording_file: str,
+                     out_dir: str | None, as_json: bool, candidates: str | None,
+                     noise: float | None, no_combine: bool, no_refine: bool, budget: int,
+                     no_figures: bool) -> None:
+    """Locate the mismatch between a model and a recording, name the physics it left
+    out, fit it and show the fit improve."""
+    from . import diagnose
+    from .report import write_report
+
+    err = Console(stderr=True)
+    t0 = time.perf_counter()
+
+    def progress(message: str) -> None:
+        err.print(f"[dim]{time.perf_counter() - t0:6.1f} s[/dim]  {message}", highlight=False)
+
+    names = [n.strip() for n in candidates.split(",") if n.strip()] if candidates else None
+    d = diagnose(model_file, recording_file, _plugins(ctx), candidates=names, noise=noise,
+                 combine=not no_combine, refine=not no_refine, budget=budget,
+                 progress=progress)
+    out = Path(out_dir) if out_dir else Path("runs") / f"diagnose_{d.model_name}"
+    report = write_report(d, out, figures=not no_figures)
+    if as_json:
+        payload = d.to_json() | {"report": str(report)}
+        click.echo(json.dumps(payload, default=_default))
+        return
+    _summary(Console(soft_wrap=True), d, report)
+
+
+def _default(o):
+    try:
+        return o.item()
+    except AttributeError:
+        return str(o)
+
+
+def _summary(con: Console, d, report: Path) -> None:
+    con.print(f"[bold]{d.verdict.kind.replace('_', ' ')}[/bold]: {d.verdict.text}",
+              highlight=False)
+    if d.verdict.suggestion:
+        con.print("what would tell them apart:\n" + d.verdict.suggestion, highlight=False)
+    t = Table(title="where and when (nominal model)", title_justify="left")
+    for col in ("group", "RMS (mm)", "× noise", "p", ""):
+        t.add_column(col)
+    for g in d.location.regions + d.location.windows + d.location.directions:
+        t.add_row(g.name, f"{g.rms:.3g}", f"{g.ratio:.2f}", f"{g.p:.2g}",
+                  "significant" if g.significant else "")
+    con.print(t)
+    if d.ranking:
+        t = Table(title="candidates (best BIC first)", title_justify="left")
+        for col in ("candidate", "parameters", "ΔBIC", "RMS (mm)", "held-out (mm)", "status"):
+            t.add_column(col)
+        for r in d.ranking[:8]:
+            f = r.fit
+            params = ", ".join(f"{k} = {v:.4g} ± {f.errors.get(k, float('nan')):.2g}"
+                               for k, v in f.values.items())
+            h = f.heldout or {}
+            t.add_row(r.name, params, f"{r.delta_bic:.1f}", f"{f.rms:.3g}",
+                      f"{h['rms_mm']:.3g}" if h.get("n") else "",
+                      "explains" if r.explains else "accepted" if r.accepted else "")
+        con.print(t)
+    con.print(f"RMS {d.rms_before:.4g} → {d.rms_after:.4g} mm, noise {d.noise.sigma:.4g} mm; "
+              f"{d.simulations} simulations in {d.wall_time:.1f} s; report: {report}",
+              highlight=False)

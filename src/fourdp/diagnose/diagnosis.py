@@ -1,0 +1,395 @@
+"""The whole diagnosis: nominal residual → where → discretisation → candidates → verdict.
+
+:func:`diagnose` runs the steps in order and returns a :class:`Diagnosis` that the report
+and the command line render:
+
+1. simulate the nominal model at the recording's frames; residual, noise level and the
+   lack-of-fit test; where, when and in which direction the mismatch lies;
+2. rule out discretisation: the nominal model on refined meshes;
+3. fit every applicable candidate (FE in the loop), rank them by BIC against the
+   nominal model, check the best on held-out data, combine two when one is not enough;
+4. the verdict, in plain words: nothing significant / discretisation / the physics left
+   out with its parameters — and whether the data can tell the best explanation from
+   its rivals, and if not, which measurement would.
+"""
+
+from __future__ import annotations
+
+import copy
+import time as _time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from ..errors import SolverError, UserError
+from ..modelfile import build_model, read_model_data
+from ..plugins import Plugins, plugin_manager
+from .candidates import Candidate, Fit, ModelContext, fit, nominal_fit
+from .markers import map_markers
+from .ranking import DISTINGUISH, EVIDENCE, DiscretisationCheck, Ranked, combinations, \
+    discretisation_check, heldout_check, heldout_split, judge, mesh_check, nested, rank
+from .recording import Recording, read_recording
+from .residuals import Location, NoiseEstimate, Observations, Simulator, estimate_noise, \
+    lack_of_fit, locate, residual_field, simulation_times
+
+#: held-out checks are run for at most this many of the best candidates
+HELDOUT_LIMIT = 4
+
+
+@dataclass
+class Verdict:
+    """The conclusion in plain words, and whether the data can decide."""
+
+    kind: str          # nothing_significant | discretisation | physics | partial | unexplained | undetermined
+    text: str
+    distinguishable: bool
+    rivals: list[str] = field(default_factory=list)
+    suggestion: str = ""
+
+
+@dataclass
+class Diagnosis:
+    recording: Recording
+    ctx: ModelContext
+    noise: NoiseEstimate
+    nominal: Fit
+    location: Location
+    discretisation: DiscretisationCheck | None
+    ranking: list[Ranked]
+    skipped: dict[str, str]
+    best: Ranked | None
+    after: Location | None
+    verdict: Verdict
+    simulations: int
+    wall_time: float
+    model_name: str = ""
+    mesh: dict | None = None            # the best explanation refitted on a refined mesh
+
+    @property
+    def rms_before(self) -> float:
+        return self.nominal.rms
+
+    @property
+    def rms_after(self) -> float:
+        return self.best.fit.rms if self.best is not None else self.nominal.rms
+
+    def to_json(self) -> dict:
+        """Plain JSON types only; non-finite numbers become None."""
+        return _plain(self._json())
+
+    def _json(self) -> dict:
+        best = self.best.fit if self.best is not None else None
+        return {
+            "verdict": self.verdict.kind,
+            "text": self.verdict.text,
+            "explanation": best.name if best is not None else None,
+            "parameters": ({k: {"value": v, "error": best.errors.get(k), "unit": best.units.get(k)}
+                            for k, v in best.values.items()} if best is not None else {}),
+            "rms_before": self.rms_before, "rms_after": self.rms_after,
+            "noise": self.noise.sigma, "noise_method": self.noise.method,
+            "lack_of_fit_p": self.noise.p,
+            "distinguishable": self.verdict.distinguishable,
+            "rivals": self.verdict.rivals, "suggestion": self.verdict.suggestion,
+            "ranking": [self._nominal_row()] + [r.row() for r in self.ranking],
+            "skipped": self.skipped,
+            "location": self.location.to_dict(),
+            "location_after": self.after.to_dict() if self.after is not None else None,
+            "discretisation": self.discretisation.to_dict() if self.discretisation else None,
+            "mesh_check": self.mesh,
+            "simulations": self.simulations, "wall_time_s": self.wall_time,
+            "recording": {"source": self.recording.source, "frames": self.recording.n_frames,
+                          "markers": self.recording.n_markers,
+                          "trials": self.recording.n_trials,
+                          "observations": self.nominal.n},
+        }
+
+    def _nominal_row(self) -> dict:
+        return self.nominal.row() | {"delta_bic_vs_nominal": 0.0, "delta_aic_vs_nominal": 0.0,
+                                     "lack_of_fit_p": self.noise.p, "evidence": False,
+                                     "accepted": False, "explains": not self.noise.significant}
+
+
+def _plain(o):
+    if isinstance(o, dict):
+        return {str(k): _plain(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_plain(v) for v in o]
+    if isinstance(o, (bool, np.bool_)):
+        return bool(o)
+    if isinstance(o, (int, np.integer)):
+        return int(o)
+    if isinstance(o, (float, np.floating)):
+        return float(o) if np.isfinite(o) else None
+    if isinstance(o, np.ndarray):
+        return _plain(o.tolist())
+    return o
+
+
+def active_materials(spec, t_end: float) -> list[str]:
+    """Materials whose stimulus strain is not zero by the end of the recording."""
+    times = np.linspace(0.0, max(t_end, 1e-9), 5)[1:]
+    return [m.name for m in spec.model.materials
+            if any(np.any(np.asarray(m.stimulus_strain(t)) != 0) for t in times)]
+
+
+def diagnose(model_path: str | Path, recording: str | Path | Recording,
+             plugins: Plugins | None = None, *, candidates: list[str] | None = None,
+             noise: float | None = None, combine: bool = True, refine: bool = True,
+             budget: int = 24, progress=None) -> Diagnosis:
+    """Diagnose the mismatch between a model file and a recording (see module doc)."""
+    t_wall = _time.perf_counter()
+    say = progress or (lambda message: None)
+    plugins = plugins or plugin_manager()
+    rec = recording if isinstance(recording, Recording) else read_recording(recording)
+    source = Path(model_path)
+    data = read_model_data(source)
+    spec = build_model(data, source, plugins)
+    if spec.model.mesh.dim != rec.dim:
+        raise UserError(f"the recording is {rec.dim}D but the model is {spec.model.mesh.dim}D",
+                        file=rec.source)
+    map_markers(spec.model.mesh, rec.reference, rec.markers, rec.source)   # checks them
+    if noise is not None and noise <= 0:
+        raise UserError(f"must be > 0, got {noise:g}", field="--noise")
+    chosen = _chosen(plugins, candidates)
+    ctx = ModelContext(data, source, spec, plugins, active_materials(spec, float(rec.times[-1])),
+                       float(rec.times[0]), float(rec.times[-1]), rec)
+    sim = Simulator(rec, source, plugins)
+    obs = Observations.of(rec)
+
+    say("simulating the nominal model")
+    first = sim.run(copy.deepcopy(data))
+    if first is None:
+        raise UserError("the nominal model does not solve over the recording's times",
+                        file=str(source))
+    r0 = residual_field(rec, first.markers)
+    est = estimate_noise(rec, r0, noise)
+    nominal = nominal_fit(sim, ctx, obs, est.sigma, first)
+    where = locate(rec, r0, first, est.sigma)
+
+    disc = None
+    if refine:
+        say("checking discretisation on refined meshes")
+        disc = discretisation_check(ctx, sim, rec, obs, est, nominal)
+    if disc is not None and disc.kind == "dominant":
+        verdict = Verdict("discretisation", disc.text + ". No physics candidate was fitted: "
+                          "diagnose again on the refined mesh to look for missing physics.",
+                          distinguishable=True)
+        return Diagnosis(rec, ctx, est, nominal, where, disc, [], {}, None, None, verdict,
+                         sim.simulations, _time.perf_counter() - t_wall, spec.name)
+
+    skipped, fits = {}, []
+    for cand in chosen:
+        why = cand.applies(ctx)
+        if why:
+            skipped[cand.name] = why
+            continue
+        say(f"fitting {cand.name}")
+        fitted = _try_fit(cand, ctx, sim, obs, est.sigma, skipped, budget=budget)
+        if fitted is not None:
+            fits.append(fitted)
+    train = heldout_split(rec, obs, where.distance)
+
+    def score(fits, est, floor=None):
+        """Rank against the nominal model, held-out checks for the best with evidence
+        (and, with ``floor``, only those beating it by EVIDENCE), judge."""
+        ranking = rank(fits, nominal, rec, est)
+        todo = [r for r in ranking if r.evidence and (floor is None or r.fit.bic < floor - EVIDENCE)]
+        for r in todo[:HELDOUT_LIMIT]:
+            if r.fit.heldout is None:
+                say(f"held-out check of {r.name}")
+                r.fit.heldout = heldout_check(r.fit, nominal, ctx, sim, obs, train, est)
+        for r in ranking:
+            judge(r, est)
+        return ranking
+
+    ranking = score(fits, est)
+    singles = {c.name: c for c in chosen}
+    best_single = next((r for r in ranking if r.accepted), None)
+    if combine and (best_single is None or not best_single.explains) and \
+            (est.significant or any(r.evidence for r in ranking)):
+        combos = []
+        for combo, starts in combinations(ranking, nominal, singles.__getitem__):
+            say(f"fitting {combo.name}")
+            fitted = _try_fit(combo, ctx, sim, obs, est.sigma, skipped, starts=starts,
+                              budget=budget + 8, scan=0)
+            if fitted is not None:
+                combos.append(fitted)
+        floor = best_single.fit.bic if best_single is not None else nominal.bic
+        score(combos, est, floor)
+        fits = fits + combos
+        ranking = score(fits, est)
+    best = _best(ranking, nominal)
+
+    if best is not None and noise is None:
+        # σ from the nominal residual is an upper bound: a smooth field never takes up a
+        # large systematic residual completely. Once an explanation removes it, its own
+        # residual gives a cleaner estimate; keep the smaller, rescore everything.
+        r_best = residual_field(rec, best.fit.simulated.markers)
+        est2 = estimate_noise(rec, r_best)
+        if est2.sigma < est.sigma:
+            est = lack_of_fit(rec, r0, est2)
+            est.method = est2.method + ", after removing the best explanation"
+            for f in [nominal] + fits:
+                f.rescore(est.sigma)
+            if disc is not None:
+                disc.assess(rec, obs, est)
+            ranking = score(fits, est)
+            best = _best(ranking, nominal)
+    mesh = None
+    if best is not None and refine:
+        say(f"refitting {best.name} on a refined mesh")
+        mesh = mesh_check(best.fit, ctx, sim, obs, est.sigma)
+    verdict = _verdict(best, ranking, nominal, est, disc, ctx, sim, mesh)
+    after = None
+    if best is not None:
+        after = locate(rec, residual_field(rec, best.fit.simulated.markers), first, est.sigma)
+    where = locate(rec, r0, first, est.sigma)
+    return Diagnosis(rec, ctx, est, nominal, where, disc, ranking, skipped, best, after,
+                     verdict, sim.simulations, _time.perf_counter() - t_wall, spec.name, mesh)
+
+
+def _try_fit(cand, ctx, sim, obs, sigma, skipped, **kw) -> Fit | None:
+    """Fit one candidate; a candidate whose model cannot be built (a plugin's mistake)
+    or never solves is skipped with the reason, not fatal to the diagnosis."""
+    try:
+        result = fit(cand, ctx, sim, obs, sigma, **kw)
+    except UserError as exc:
+        skipped[cand.name] = f"its model could not be built: {exc}"
+        return None
+    if result.simulated is None:
+        skipped[cand.name] = "the solver failed at every parameter value tried"
+        return None
+    return result
+
+
+def _chosen(plugins: Plugins, names: list[str] | None) -> list[Candidate]:
+    reg = plugins.candidates
+    if not names:
+        return [reg.get(n)() for n in reg.names()]
+    out = []
+    for n in names:
+        try:
+            out.append(reg.get(n)())
+        except UserError as exc:
+            raise UserError(exc.message, field="--candidates") from None
+    return out
+
+
+def _best(ranking: list[Ranked], nominal: Fit) -> Ranked | None:
+    """The accepted explanation with the lowest BIC; a combination only when it beats
+    its best part by EVIDENCE (parsimony)."""
+    accepted = [r for r in ranking if r.accepted]
+    if not accepted:
+        return None
+    best = accepted[0]
+    for r in accepted[1:]:
+        if nested(r.fit, best.fit) and " + " in best.name and " + " not in r.name and \
+                r.fit.bic - best.fit.bic < EVIDENCE:
+            best = r
+    return best
+
+
+def _verdict(best, ranking, nominal, est, disc, ctx, sim, mesh=None) -> Verdict:
+    sigma = est.sigma
+    disc_note = ""
+    if disc is not None and disc.kind == "contributes":
+        disc_note = " Caveat: " + disc.text + "."
+    top = ranking[0] if ranking else None
+    if best is None:
+        if not est.reliable:
+            return Verdict("undetermined",
+                           f"Undetermined: the noise level cannot be estimated from "
+                           f"{ctx.recording.n_markers} markers in {ctx.recording.n_frames} "
+                           f"frame(s) without repeated trials, so no mismatch can be called "
+                           f"significant (RMS residual {nominal.rms:.3g} mm). Give the "
+                           f"tracker's accuracy (--noise, mm) or record repeated trials.",
+                           distinguishable=False)
+        if not est.significant:
+            tail = (f"; the best candidate, {top.name}, lowers BIC by only "
+                    f"{top.delta_bic:.1f} (evidence needs {EVIDENCE:g})" if top else "")
+            return Verdict("nothing_significant",
+                           f"Nothing significant: the recording agrees with the model to "
+                           f"within the noise (RMS residual {nominal.rms:.3g} mm, noise "
+                           f"{sigma:.3g} mm, lack-of-fit p = {est.p:.2g}). No candidate "
+                           f"physics is needed{tail}.", distinguishable=True)
+        best_text = f"{top.name}, ΔBIC {top.delta_bic:.1f}" if top else "none applied"
+        return Verdict("unexplained",
+                       f"The mismatch is significant (RMS {nominal.rms:.3g} mm against noise "
+                       f"{sigma:.3g} mm, p = {est.p:.2g}) but no candidate explains it and "
+                       f"passes the held-out check (best: {best_text}): the missing physics "
+                       f"is not in the library.{disc_note}", distinguishable=False)
+    f = best.fit
+    params = "; ".join(f"{k} = {_pm(v, f.errors.get(k), f.units.get(k, ''))}"
+                       for k, v in f.values.items())
+    kind = "physics" if best.explains else "partial"
+    head = (f"Missing physics: {f.title} — {f.candidate.describe(f.values)} ({params}). "
+            f"RMS residual {nominal.rms:.3g} → {f.rms:.3g} mm (noise {sigma:.3g} mm, "
+            f"{f.rms / sigma:.2f}× noise); BIC lower by {best.delta_bic:.1f}; held-out RMS "
+            f"{f.heldout['rms_nominal_mm']:.3g} → {f.heldout['rms_mm']:.3g} mm.")
+    if not best.explains:
+        head += (" It explains part of the mismatch only: a significant residual is left "
+                 f"(lack-of-fit p = {best.lack_of_fit.p:.2g}).")
+    if mesh is not None:
+        nodes = ctx.data["mesh"]["nodes"]
+        fine = "; ".join(f"{k} = {_pm(v, mesh['errors'].get(k), f.units.get(k, ''))}"
+                         for k, v in mesh["values"].items())
+        if mesh["converged"]:
+            head += (f" Refitted on {mesh['nodes'][0]} × {mesh['nodes'][1]} nodes: {fine} — "
+                     f"converged in the mesh.")
+        else:
+            head += (f" Refitted on {mesh['nodes'][0]} × {mesh['nodes'][1]} nodes the values "
+                     f"move ({fine}; {nodes[0]} × {nodes[1]}: {params}): the fitted "
+                     f"parameters are not converged in the mesh — the finer mesh's values are "
+                     f"the better estimate; refine further before trusting them.")
+    rivals = [r for r in ranking if r is not best and r.evidence and
+              not nested(r.fit, best.fit) and r.fit.bic - f.bic < DISTINGUISH]
+    if not rivals:
+        runner = next((r for r in ranking if r is not best and not nested(r.fit, best.fit)), None)
+        tail = (f" The data tell it apart from the next explanation, {runner.name} "
+                f"(BIC higher by {runner.fit.bic - f.bic:.1f}).") if runner else ""
+        return Verdict(kind, head + tail + disc_note, True)
+    names = [r.name for r in rivals]
+    suggestion = "\n".join(f"- {best.name} vs {r.name}: "
+                           + separating_measurement(best, r, ctx, sim, sigma) for r in rivals[:3])
+    text = (head + f" But the data cannot tell it apart from {', '.join(names)} (BIC within "
+            f"{DISTINGUISH:g}: {', '.join(f'{r.name} {r.fit.bic - f.bic:+.1f}' for r in rivals)}"
+            f"): they fit the recording equally well, and which one is right needs another "
+            f"measurement (listed under 'what would tell them apart')." + disc_note)
+    return Verdict(kind, text, False, names, suggestion)
+
+
+def _pm(v: float, e: float | None, unit: str) -> str:
+    unit = "" if unit in ("", "1") else f" {unit}"
+    if e is None or not np.isfinite(e):
+        return f"{v:.4g}{unit} (unconstrained)"
+    return f"{v:.4g} ± {e:.2g}{unit}"
+
+
+def separating_measurement(a: Ranked, b: Ranked, ctx: ModelContext, sim: Simulator,
+                           sigma: float) -> str:
+    """Where and when the two fitted models differ most (at every node of the nominal
+    mesh, over the whole run): the measurement that would tell them apart."""
+    points = ctx.model.mesh.X
+    times = np.unique(np.concatenate([np.linspace(0.0, ctx.t_end, 41), ctx.recording.times]))
+    tracks = []
+    for r in (a, b):
+        spec = build_model(r.fit.data, ctx.source, ctx.plugins)
+        try:
+            result = spec.model.simulate(simulation_times(spec.model, times), spec.options)
+        except SolverError:         # a model that fitted the frames may fail elsewhere
+            return "(the fitted models could not be compared beyond the recorded frames)."
+        tracks.append(map_markers(spec.model.mesh, points).positions(result.positions[1:]))
+    diff = np.linalg.norm(tracks[0] - tracks[1], axis=-1)        # (nt, nn)
+    k, n = np.unravel_index(int(np.argmax(diff)), diff.shape)
+    d = float(diff[k, n])
+    where = ", ".join(f"{v:.3g}" for v in points[n])
+    if d >= 3.0 * sigma:
+        return (f"a marker at ({where}) mm tracked around t = {times[k]:.3g} s would tell "
+                f"them apart (the fitted models differ there by {d:.3g} mm, "
+                f"{d / sigma:.1f}× the noise).")
+    ma = a.fit.candidate.measurement if a.fit.candidate else ""
+    mb = b.fit.candidate.measurement if b.fit.candidate else ""
+    return (f"no marker on this part separates them (the fitted models differ by at most "
+            f"{d:.3g} mm anywhere over the run, {d / sigma:.1f}× the noise); an independent "
+            f"test would: {ma} Or: {mb}")

@@ -1,0 +1,338 @@
+"""Which explanation the data support: information criteria, held-out prediction,
+combinations, and the discretisation check that comes before blaming physics.
+
+* **Information criteria.** With Gaussian tracking noise of known σ, −2 ln L = χ² + const,
+  so AIC = χ² + 2k and BIC = χ² + k ln n (k fitted parameters, n observations). The
+  nominal model is the k = 0 baseline. A candidate counts as evidence when it lowers BIC
+  by :data:`EVIDENCE` (10: "very strong", Kass & Raftery 1995); two explanations are
+  told apart when their BICs differ by :data:`DISTINGUISH` (6: "strong").
+* **Held-out check.** The candidate is refitted (warm-started) on the even-ranked markers
+  (by distance from the constraint) at the even-ranked frames and predicts every other
+  observation. It passes when it predicts them significantly better than the nominal
+  model (χ² lower by :data:`EVIDENCE`) and to the noise level (an F test at ALPHA).
+* **Combinations.** When the best single candidate leaves a significant residual, it is
+  fitted together with the few others whose effect best matches what it leaves
+  (warm-started from the single fits).
+* **Discretisation.** The nominal model is re-simulated on meshes refined 2× (and 4×
+  when small enough and the first refinement helped). A residual that shrinks with
+  refinement down to the noise (on the finest mesh, or Richardson-extrapolated) is the
+  mesh's error, not missing physics. One that shrinks but not to the noise is reported
+  as a caveat: a stiff coarse mesh and a missing compliance look alike in part.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+from scipy import stats
+
+from ..modelfile import build_model
+from .candidates import Candidate, Combination, Fit, ModelContext, fit
+from .recording import Recording
+from .residuals import ALPHA, NoiseEstimate, Observations, Simulator, lack_of_fit, \
+    residual_field, rms
+
+EVIDENCE = 10.0
+DISTINGUISH = 6.0
+#: the 4× refinement is run when it has at most this many nodes
+FINE_LIMIT = 1000
+
+
+def aic(chi2: float, k: int) -> float:
+    return chi2 + 2 * k
+
+
+def bic(chi2: float, k: int, n: int) -> float:
+    return chi2 + k * math.log(max(n, 1))
+
+
+# --- held-out check ---------------------------------------------------------------------
+
+def heldout_split(rec: Recording, obs: Observations, distance: np.ndarray) -> np.ndarray:
+    """Training mask over ``obs``: even-ranked markers (ordered by distance from the
+    constraint) at even-ranked frames; everything else is held out. With one or two
+    frames, all frames train and only markers are held out."""
+    rank = np.empty(rec.n_markers, int)
+    rank[np.argsort(distance, kind="stable")] = np.arange(rec.n_markers)
+    m_train = rank % 2 == 0
+    f_train = np.arange(rec.n_frames) % 2 == 0 if rec.n_frames >= 3 else \
+        np.ones(rec.n_frames, bool)
+    return m_train[obs.marker] & f_train[obs.frame]
+
+
+def heldout_check(fit_: Fit, nominal: Fit, ctx: ModelContext, simulator: Simulator,
+                  obs: Observations, train: np.ndarray, noise: NoiseEstimate,
+                  budget: int = 12) -> dict:
+    """Refit on the training observations (warm start: the full fit), predict the rest.
+    Returns the raw outcome; :func:`heldout_scores` judges it against a noise level."""
+    test = ~train
+    n_test = int(test.sum())
+    if n_test == 0 or train.sum() <= fit_.k:
+        return {"n": 0, "reason": "too few observations to hold any out"}
+    part = fit(fit_.candidate, ctx, simulator, obs.subset(train), noise.sigma,
+               starts=[fit_.values], budget=budget, scan=0)
+    if part.simulated is None:
+        return {"n": 0, "reason": "the refit on the training half did not solve"}
+    r = obs.subset(test).residual(part.simulated.markers)
+    r0 = obs.subset(test).residual(nominal.simulated.markers)
+    return {"n": n_test, "rms_mm": rms(r), "rms_nominal_mm": rms(r0),
+            "values_train": part.values, "simulations": part.simulations}
+
+
+def heldout_scores(h: dict, noise: NoiseEstimate) -> dict:
+    """χ² per held-out observation (candidate and nominal), the p-value of the
+    candidate's under noise alone, and the verdicts: improves (χ² lower than the
+    nominal's by EVIDENCE), to_noise (p ≥ ALPHA), passes (both)."""
+    if not h.get("n"):
+        return h | {"improves": False, "to_noise": False, "passes": False}
+    n, s = h["n"], noise.sigma
+    chi2, chi2_0 = n * (h["rms_mm"] / s) ** 2, n * (h["rms_nominal_mm"] / s) ** 2
+    p = _p_noise(chi2, n, noise)
+    improves = chi2_0 - chi2 > EVIDENCE
+    return h | {"chi2_per_obs": chi2 / n, "chi2_per_obs_nominal": chi2_0 / n, "p_noise": p,
+                "improves": bool(improves), "to_noise": bool(p >= ALPHA),
+                "passes": bool(improves and p >= ALPHA)}
+
+
+def _p_noise(chi2: float, n: int, noise: NoiseEstimate) -> float:
+    """P(a residual this large | noise alone): χ²/n against F(n, dof of σ̂)."""
+    if noise.dof >= 10 ** 8:
+        return float(stats.chi2.sf(chi2, n))
+    return float(stats.f.sf(chi2 / n, n, noise.dof))
+
+
+# --- ranking -----------------------------------------------------------------------------
+
+@dataclass
+class Ranked:
+    """A fitted explanation with its scores against the nominal model."""
+
+    fit: Fit
+    delta_bic: float                       # BIC(nominal) − BIC(this): > 0 is better
+    delta_aic: float
+    lack_of_fit: NoiseEstimate
+    evidence: bool                         # ΔBIC ≥ EVIDENCE
+    accepted: bool = False                 # evidence and the held-out check improves
+    explains: bool = False                 # accepted and nothing significant is left
+
+    @property
+    def name(self) -> str:
+        return self.fit.name
+
+    def row(self) -> dict:
+        return self.fit.row() | {"delta_bic_vs_nominal": self.delta_bic,
+                                 "delta_aic_vs_nominal": self.delta_aic,
+                                 "lack_of_fit_p": self.lack_of_fit.p,
+                                 "evidence": self.evidence, "accepted": self.accepted,
+                                 "explains": self.explains}
+
+
+def rank(fits: list[Fit], nominal: Fit, rec: Recording, noise: NoiseEstimate) -> list[Ranked]:
+    """Score fits against the nominal model, best (lowest BIC) first."""
+    out = []
+    for f in fits:
+        r = residual_field(rec, f.simulated.markers)
+        lof = lack_of_fit(rec, r, noise)
+        d_bic = nominal.bic - f.bic
+        out.append(Ranked(f, d_bic, nominal.aic - f.aic, lof, d_bic >= EVIDENCE))
+    return sorted(out, key=lambda x: x.fit.bic)
+
+
+def judge(ranked: Ranked, noise: NoiseEstimate) -> None:
+    """Accepted: evidence plus a held-out improvement; explains: also to the noise in the
+    held-out data and no lack of fit left."""
+    if ranked.fit.heldout is not None:
+        ranked.fit.heldout = heldout_scores(ranked.fit.heldout, noise)
+    h = ranked.fit.heldout or {}
+    ranked.accepted = bool(ranked.evidence and h.get("improves"))
+    ranked.explains = bool(ranked.accepted and h.get("to_noise") and
+                           not ranked.lack_of_fit.significant)
+
+
+def nested(a: Fit, b: Fit) -> bool:
+    """True when one explanation contains the other (a combination and its part)."""
+    pa, pb = set(a.name.split(" + ")), set(b.name.split(" + "))
+    return pa <= pb or pb <= pa
+
+
+def combinations(ranked: list[Ranked], nominal: Fit, registry_of,
+                 partners: int = 3) -> list[tuple[Candidate, list[dict]]]:
+    """Pairs worth fitting together, each with a warm start from the singles' values.
+
+    The best single A is paired with the ``partners`` others whose effect best explains
+    what A leaves: B's effect on the markers, δ_B = x_B − x_nominal at its own fit, is
+    projected on A's residual r_A; (r_A·δ_B)²/|δ_B|² is the χ² a linear multiple of B's
+    effect would remove. No simulation is needed to choose."""
+    singles = [r for r in ranked if r.delta_bic > 0 and " + " not in r.name]
+    if len(singles) < 2:
+        return []
+    a = singles[0].fit
+    r_a = a.residual
+    gains = []
+    for b in singles[1:]:
+        delta = b.fit.residual - nominal.residual          # = −(x_B − x_nominal)
+        norm = float(delta @ delta)
+        if norm > 0:
+            gains.append((float(r_a @ delta) ** 2 / norm, b.fit))
+    gains.sort(key=lambda g: -g[0])
+    pairs = []
+    for _, b in gains[:partners]:
+        combo = Combination([registry_of(a.name), registry_of(b.name)])
+        start = {f"{a.name}.{k}": v for k, v in a.values.items()} | \
+            {f"{b.name}.{k}": v for k, v in b.values.items()}
+        pairs.append((combo, [start]))
+    return pairs
+
+
+# --- discretisation ------------------------------------------------------------------------
+
+def refined(data: dict, factor: int) -> dict:
+    """The model tables with every grid interval split ``factor`` times."""
+    new = copy.deepcopy(data)
+    nodes = new["mesh"]["nodes"]
+    new["mesh"]["nodes"] = [factor * (n - 1) + 1 for n in nodes]
+    base = new.get("geometry", {}).get("base")
+    if base:
+        base["intervals"] = factor * int(base.get("intervals", 4))
+        base["intervals_x"] = factor * int(base.get("intervals_x", 4))
+    return new
+
+
+@dataclass
+class Level:
+    nodes: list[int]
+    rms: float                 # mm, residual against the recording
+    chi2: float
+    p_lack_of_fit: float
+    change_rms: float          # mm, RMS change of the simulated markers from the previous level
+
+
+@dataclass
+class DiscretisationCheck:
+    """The nominal model on refined meshes against the recording."""
+
+    nodes: list[list[int]]
+    simulated: list                         # Simulated per level, coarsest first
+    levels: list[Level] = field(default_factory=list)
+    order: float | None = None              # observed convergence order (three levels)
+    extrapolated_rms: float | None = None   # Richardson-extrapolated prediction's residual
+    extrapolated_p: float | None = None
+    own_error: float = float("nan")         # mm: RMS error of the nominal mesh's markers
+    kind: str = "none"                      # "none" | "dominant" | "contributes"
+    text: str = ""
+
+    def assess(self, rec: Recording, obs: Observations, noise: NoiseEstimate) -> None:
+        """Score the levels against the recording at noise ``noise`` and decide."""
+        sigma = noise.sigma
+        self.levels = []
+        for k, (nodes, sim) in enumerate(zip(self.nodes, self.simulated)):
+            r = obs.residual(sim.markers)
+            change = rms(sim.markers - self.simulated[k - 1].markers) if k else 0.0
+            self.levels.append(Level(nodes, rms(r), float(np.sum((r / sigma) ** 2)),
+                                     lack_of_fit(rec, residual_field(rec, sim.markers), noise).p,
+                                     change))
+        self.order = None
+        if len(self.levels) >= 3:
+            d1, d2 = self.levels[1].change_rms, self.levels[2].change_rms
+            if d1 > 0 and d2 > 0 and d2 < d1:
+                self.order = math.log2(d1 / d2)
+        if len(self.simulated) >= 2:
+            # Richardson from the two finest levels, with the observed order (else 2)
+            p = self.order if self.order is not None else 2.0
+            fine, coarse = self.simulated[-1].markers, self.simulated[-2].markers
+            converged = fine + (fine - coarse) / (2.0 ** p - 1.0)
+            self.extrapolated_rms = rms(obs.residual(converged))
+            self.extrapolated_p = lack_of_fit(rec, residual_field(rec, converged), noise).p
+            self.own_error = rms(self.simulated[0].markers - converged)
+        self.kind, self.text = _discretisation_verdict(self, noise, obs.n)
+
+    def to_dict(self) -> dict:
+        return {"levels": [vars(lv) for lv in self.levels], "order": self.order,
+                "extrapolated_rms_mm": self.extrapolated_rms,
+                "extrapolated_lack_of_fit_p": self.extrapolated_p,
+                "own_error_mm": self.own_error, "kind": self.kind, "text": self.text}
+
+
+def discretisation_check(ctx: ModelContext, simulator: Simulator, rec: Recording,
+                         obs: Observations, noise: NoiseEstimate, nominal: Fit,
+                         levels: int | None = None) -> DiscretisationCheck:
+    """Re-simulate the nominal model refined 2× (and 4× for small meshes, when the first
+    refinement lowered the residual) and say whether the residual shrinks with it."""
+    nx, ny = ctx.data["mesh"]["nodes"][:2]
+    n_levels = levels or (3 if (4 * (nx - 1) + 1) * (4 * (ny - 1) + 1) <= FINE_LIMIT else 2)
+    factors = [1, 2, 4][:max(2, min(n_levels, 3))]
+    check = DiscretisationCheck([list(ctx.data["mesh"]["nodes"])], [nominal.simulated])
+    chi2 = [nominal.chi2]
+    for f in factors[1:]:
+        if len(chi2) >= 2 and not chi2[-1] < chi2[-2]:
+            break                 # the first refinement did not help: no need for more
+        data_f = refined(ctx.data, f)
+        sim = simulator.run(data_f)
+        if sim is None:
+            break
+        check.nodes.append(list(data_f["mesh"]["nodes"]))
+        check.simulated.append(sim)
+        chi2.append(float(np.sum((obs.residual(sim.markers) / noise.sigma) ** 2)))
+    check.assess(rec, obs, noise)
+    return check
+
+
+def _discretisation_verdict(check: DiscretisationCheck, noise: NoiseEstimate, n: int):
+    sigma, levels, own = noise.sigma, check.levels, check.own_error
+    excess = [max(lv.chi2 - n, 0.0) for lv in levels]
+    shrinking = len(levels) > 1 and all(b < a for a, b in zip(excess, excess[1:]))
+    trail = " → ".join(f"{lv.rms:.3g}" for lv in levels)
+    meshes = " → ".join(f"{lv.nodes[0]}×{lv.nodes[1]}" for lv in levels)
+    own_text = (f"the nominal mesh's own discretisation error at the markers is about "
+                f"{own:.3g} mm ({own / sigma:.1f}× noise)") if np.isfinite(own) else ""
+    if levels[0].p_lack_of_fit >= ALPHA:
+        return "none", f"no significant mismatch to explain; {own_text}"
+    at_noise = [lv for lv in levels if lv.p_lack_of_fit >= ALPHA]
+    if shrinking and (at_noise or (check.extrapolated_p is not None and
+                                   check.extrapolated_p >= ALPHA)):
+        where = (f"at the noise level from {at_noise[0].nodes[0]}×{at_noise[0].nodes[1]} nodes"
+                 if at_noise else f"at the noise level when extrapolated to a converged mesh "
+                 f"(RMS {check.extrapolated_rms:.3g} mm)")
+        return "dominant", (f"the residual shrinks with refinement ({trail} mm on {meshes} "
+                            f"nodes; noise {sigma:.3g} mm) and is {where}: discretisation "
+                            f"error, not missing physics — refine the mesh")
+    if shrinking and excess[-1] < 0.5 * excess[0]:
+        return "contributes", (f"the residual shrinks with refinement ({trail} mm on {meshes} "
+                               f"nodes) but not to the noise ({sigma:.3g} mm): the mesh's own "
+                               f"error ({own:.3g} mm) may be part of the mismatch — the "
+                               f"candidates are fitted on the nominal mesh, so their parameters "
+                               f"may absorb it; refine the mesh before trusting their values")
+    return "none", (f"refining the mesh does not remove the mismatch ({trail} mm on {meshes} "
+                    f"nodes): it is not discretisation error; {own_text}")
+
+
+# --- is the fitted explanation converged in the mesh? -----------------------------------
+
+def mesh_check(best: Fit, ctx: ModelContext, simulator: Simulator, obs: Observations,
+               sigma: float, budget: int = 10) -> dict | None:
+    """Refit the best explanation on the mesh refined 2× (warm start: its values).
+
+    A missing effect can change how fine a mesh the model needs (a compliant clamp lets
+    the clamped region bend), so the nominal model's discretisation check does not
+    cover the fitted one. The fitted values on both meshes say whether the parameters
+    are converged: ``converged`` when every value moved by less than max(2σ, 2%).
+    None when the refined model does not solve."""
+    fine = refined(ctx.data, 2)
+    spec = build_model(fine, ctx.source, ctx.plugins)
+    ctx2 = ModelContext(fine, ctx.source, spec, ctx.plugins, ctx.active, ctx.t_start,
+                        ctx.t_end, ctx.recording)
+    refit = fit(best.candidate, ctx2, simulator, obs, sigma, starts=[best.values],
+                budget=budget, scan=0)
+    if refit.simulated is None:
+        return None
+    moved = {}
+    for k, v in best.values.items():
+        tol = max(2.0 * best.errors.get(k, 0.0) if np.isfinite(best.errors.get(k, np.inf))
+                  else 0.0, 0.02 * abs(v), 1e-12)
+        moved[k] = abs(refit.values[k] - v) <= tol
+    return {"nodes": list(fine["mesh"]["nodes"]), "values": refit.values,
+            "errors": refit.errors, "rms_mm": refit.rms, "simulations": refit.simulations,
+            "converged": bool(all(moved.values()))}
