@@ -28,7 +28,8 @@ from . import paths
 from .optimizer import Optimizer
 from .problem import Variable
 
-_UNITS = {"length": "mm", "thickness": "mm", "width": "mm", "E": "MPa", "viscosity": "MPa s",
+#: the unit of a model field, by its last path component (for tables and records)
+FIELD_UNITS = {"length": "mm", "thickness": "mm", "width": "mm", "E": "MPa", "viscosity": "MPa s",
           "density": "t/mm3", "tau": "s"}
 
 
@@ -161,4 +162,4 @@ def _variable(vt: Table, model_data: dict) -> Variable:
         raise vt.error("initial", f"{initial:g} lies outside the bounds {bounds}")
     vt.finish()
     return Variable(names[0], bounds[0], bounds[1], initial,
-                    unit=_UNITS.get(paths.parse(names[0])[-1], ""), also=tuple(names[1:]))
+                    unit=FIELD_UNITS.get(paths.parse(names[0])[-1], ""), also=tuple(names[1:]))

@@ -58,7 +58,7 @@ from pathlib import Path
 from .. import schema
 from ..config import Table, load_toml
 from ..design import paths
-from ..design.designfile import _UNITS, DesignSpec, design_from_table
+from ..design.designfile import FIELD_UNITS, DesignSpec, design_from_table
 from ..design.loop import design_simulator
 from ..design.record import header_attrs
 from ..errors import UserError
@@ -282,7 +282,7 @@ def _default_units(path: str | None, base: DesignSpec) -> str:
     if head == "design" and rest == "target":
         return type(base.metric).unit
     last = paths.parse(rest)[-1]
-    return _UNITS.get(last, "") if isinstance(last, str) and head == "model" else ""
+    return FIELD_UNITS.get(last, "") if isinstance(last, str) and head == "model" else ""
 
 
 def _check_axes(axes: list[Axis], fixed: dict, sw: Table) -> None:
