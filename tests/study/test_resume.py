@@ -28,7 +28,7 @@ from fourdp.study import load_study, open_study, run_study
 from fourdp.study.journal import MAGIC, Log, RunJournal, read_frames
 from fourdp.study.progress import Reporter
 
-from .conftest import make_dir, same_results
+from .conftest import SMALL, make_dir, same_results
 
 STUDYCTL = Path(sys.executable).with_name("studyctl")
 
@@ -172,12 +172,16 @@ def test_a_second_writer_is_refused(tmp_path, plugins):
         holder.unlock()
 
 
-def test_ctrl_c_stops_the_workers_and_leaves_a_resumable_record(small_reference, tmp_path,
-                                                                 plugins):
+def test_ctrl_c_stops_the_workers_and_leaves_a_resumable_record(tmp_path, plugins):
     """SIGINT to the whole process group (what Ctrl-C in a terminal sends) while two
     worker processes run cases: exit 130, no process left, record resumable. (How fast it
     stops is not asserted: speed belongs in bench/, and a loaded CI machine varies.)"""
-    study = make_dir(tmp_path)
+    # more cases than the small study, so that the interrupt lands while work remains
+    # however fast the machine is (a case ends in bursts of records)
+    longer = SMALL.replace("values = [15.0, 30.0]", "values = [15.0, 20.0, 25.0, 30.0]")
+    study = make_dir(tmp_path, study=longer)
+    reference = run_study(load_study(make_dir(tmp_path / "reference", study=longer), plugins),
+                          output=tmp_path / "reference" / "runs" / "small.h5").output
     out = tmp_path / "runs" / "small.h5"
     journal = RunJournal(out).dir
     proc = subprocess.Popen([str(STUDYCTL), "run", "small.toml", "--executor", "processes",
@@ -199,7 +203,7 @@ def test_ctrl_c_stops_the_workers_and_leaves_a_resumable_record(small_reference,
         assert f.attrs["complete"] == 0
     resumed = run_study(load_study(study, plugins), output=out)
     assert resumed.resumed >= 1 and resumed.exit_code == 0
-    assert same_results(open_study(out), open_study(small_reference)) == []
+    assert same_results(open_study(out), open_study(reference)) == []
 
 
 def test_a_history_replaced_from_an_index_reads_as_one_history(tmp_path):
