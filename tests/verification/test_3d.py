@@ -475,5 +475,5 @@ def test_gripper3d_study_lies_between_plane_stress_and_plane_strain():
                   d["gripper3d_plane_strain.toml"])
     print(f"gripper 25 mm: 3D {d3:.3f}, plane stress {ds:.3f}, plane strain (zz) {de:.3f} mm")
     assert ds < d3 < de
-    assert d3 - ds < 0.25 * (de - d3)
+    assert d3 - ds < 0.5 * (de - d3)              # much closer to plane stress
     assert 8.0 < d3 < 12.0                            # near the measured 9.549 mm

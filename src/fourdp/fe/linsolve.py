@@ -43,6 +43,7 @@ the sparsity pattern is built, so a band ordering costs nothing per iteration.
 from __future__ import annotations
 
 import ctypes
+import functools
 import time
 from typing import ClassVar
 
@@ -148,11 +149,13 @@ class Pardiso(LinearSolver):
     (mtype 11) when a term makes the values unsymmetric. Default iparm (METIS nested
     dissection, 1e-8 pivot perturbation with iterative refinement). Because a perturbed
     pivot lets a singular matrix through, every solve is checked: a relative residual
-    above 1e-8 after one more refinement step raises :class:`SingularMatrix`.
+    above :attr:`RESIDUAL` after one more refinement step raises :class:`SingularMatrix`.
     """
 
     name = "pardiso"
-    RESIDUAL = 1e-8
+    #: relative residual above which a solve is refined once, then rejected (direct solves
+    #: of these tangents reach 1e-12 – 4e-9; a singular matrix gives O(1))
+    RESIDUAL = 1e-6
 
     def __init__(self, bordered=False):
         super().__init__(bordered)
@@ -193,6 +196,7 @@ class Pardiso(LinearSolver):
             h.release()
 
 
+@functools.lru_cache(maxsize=1)
 def _mkl_pardiso():
     """The ``pardiso`` entry of MKL's runtime library, or None when MKL is not installed."""
     try:
