@@ -60,6 +60,7 @@ from __future__ import annotations
 import numpy as np
 
 import fourdp
+from fourdp.programmes import TemperatureProgramme as Programme
 from fourdp.errors import UserError
 
 
@@ -101,58 +102,6 @@ def free_strain(T, T_max, T0: float, pre_strain, *, T_g: float, width: float,
 
 
 # --- the temperature programme ----------------------------------------------------------
-
-class Programme:
-    """T(t), piecewise linear through (time s, temperature K) points, held outside."""
-
-    def __init__(self, times, temperatures):
-        self.times = np.asarray(times, float)
-        self.temperatures = np.asarray(temperatures, float)
-        if self.times.ndim != 1 or self.times.shape != self.temperatures.shape or \
-                len(self.times) < 2:
-            raise UserError("a temperature programme needs at least two (time, T) points")
-        if np.any(np.diff(self.times) <= 0):
-            k = int(np.flatnonzero(np.diff(self.times) <= 0)[0])
-            raise UserError(f"programme times must be strictly increasing: point {k + 2} "
-                            f"(t = {self.times[k + 1]:g} s) does not come after "
-                            f"t = {self.times[k]:g} s")
-        if np.any(self.temperatures <= 0):
-            raise UserError("programme temperatures are in K and must be > 0")
-
-    def T(self, t: float) -> float:
-        return float(np.interp(t, self.times, self.temperatures))
-
-    def T_max(self, t: float) -> float:
-        """Highest temperature reached in [times[0], t] (the kinks and the end point)."""
-        inside = self.temperatures[self.times <= t]
-        return float(max(inside.max(initial=self.temperatures[0]), self.T(t)))
-
-    @classmethod
-    def from_ramps(cls, T_start: float, ramps: list[dict]) -> "Programme":
-        """``ramps``: ``{ to = K, rate = K/s }``, ``{ to = K, duration = s }`` or
-        ``{ hold = s }``, one after the other from t = 0 at ``T_start``."""
-        times, temps = [0.0], [float(T_start)]
-        for k, r in enumerate(ramps):
-            if set(r) == {"hold"}:
-                dt, T = float(r["hold"]), temps[-1]
-            elif "to" in r and len(r) == 2 and ("rate" in r or "duration" in r):
-                T = float(r["to"])
-                if "rate" in r:
-                    if float(r["rate"]) <= 0:
-                        raise UserError(f"ramp {k + 1}: rate must be > 0 K/s, got {r['rate']}")
-                    dt = abs(T - temps[-1]) / float(r["rate"])
-                else:
-                    dt = float(r["duration"])
-            else:
-                raise UserError(f"ramp {k + 1} must be {{ to, rate }}, {{ to, duration }} or "
-                                f"{{ hold }}, got {r!r}")
-            if dt <= 0:
-                raise UserError(f"ramp {k + 1} takes no time ({dt:g} s): give a positive "
-                                "hold or duration, or a ramp to another temperature")
-            times.append(times[-1] + dt)
-            temps.append(T)
-        return cls(times, temps)
-
 
 # --- the material -----------------------------------------------------------------------
 
@@ -226,18 +175,7 @@ class ShapeMemoryPolymer(fourdp.Material):
             raise table.error(None, "needs either programme = [[t, T], ...] or T_start with "
                               "ramps = [...]")
         if has_table:
-            rows = table.raw("programme")
-            if not (isinstance(rows, list) and len(rows) >= 2 and all(
-                    isinstance(r, list) and len(r) == 2 and all(
-                        isinstance(v, (int, float)) and not isinstance(v, bool) for v in r)
-                    for r in rows)):
-                raise table.error("programme", "must be at least two [time s, temperature K] "
-                                  "pairs")
-            data = np.array(rows, float)
-            try:
-                prog = Programme(data[:, 0], data[:, 1])
-            except UserError as exc:
-                raise table.error("programme", exc.message) from None
+            prog = Programme.from_rows(table)
         else:
             T_start = table.number("T_start", positive=True)
             ramps = table.raw("ramps")

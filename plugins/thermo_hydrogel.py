@@ -47,6 +47,7 @@ from __future__ import annotations
 import numpy as np
 
 import fourdp
+from fourdp.programmes import TemperatureProgramme
 from fourdp.errors import UserError
 
 
@@ -80,39 +81,6 @@ def table_slope(T, temperatures, strains) -> float:
 
 
 # --- the temperature programme ----------------------------------------------------------
-
-class TemperatureProgramme:
-    """T(t), piecewise linear through (time s, temperature K) points, held outside."""
-
-    def __init__(self, times, temperatures):
-        self.times = np.asarray(times, float)
-        self.temperatures = np.asarray(temperatures, float)
-        if self.times.ndim != 1 or self.times.shape != self.temperatures.shape or \
-                len(self.times) < 2:
-            raise UserError("a temperature programme needs at least two (time, T) points")
-        if np.any(np.diff(self.times) <= 0):
-            raise UserError("programme times must be strictly increasing")
-        if np.any(self.temperatures <= 0):
-            raise UserError("programme temperatures are in K and must be > 0")
-
-    @classmethod
-    def ramp(cls, T_start: float, T_end: float, duration: float) -> "TemperatureProgramme":
-        if duration <= 0:
-            raise UserError(f"ramp must be > 0 s, got {duration:g}")
-        return cls([0.0, duration], [T_start, T_end])
-
-    def T(self, t: float) -> float:
-        return float(np.interp(t, self.times, self.temperatures))
-
-    def rate(self, t: float) -> float:
-        """dT/dt (K/s): the slope of the segment containing t, 0 outside."""
-        if t < self.times[0] or t >= self.times[-1]:
-            return 0.0
-        k = int(np.clip(np.searchsorted(self.times, t, side="right") - 1, 0,
-                        len(self.times) - 2))
-        return float((self.temperatures[k + 1] - self.temperatures[k])
-                     / (self.times[k + 1] - self.times[k]))
-
 
 # --- the material -----------------------------------------------------------------------
 
@@ -224,18 +192,7 @@ class ThermoHydrogel(fourdp.Material):
             raise table.error(None, "needs either programme = [[t, T], ...] or T_start and "
                               "T_end (K) with an optional ramp (s)")
         if has_prog:
-            rows = table.raw("programme")
-            if not (isinstance(rows, list) and len(rows) >= 2 and all(
-                    isinstance(r, list) and len(r) == 2 and all(
-                        isinstance(v, (int, float)) and not isinstance(v, bool) for v in r)
-                    for r in rows)):
-                raise table.error("programme", "must be at least two [time s, temperature K] "
-                                  "pairs")
-            data = np.array(rows, float)
-            try:
-                prog = TemperatureProgramme(data[:, 0], data[:, 1])
-            except UserError as exc:
-                raise table.error("programme", exc.message) from None
+            prog = TemperatureProgramme.from_rows(table)
         else:
             T_start = table.number("T_start", positive=True)
             T_end = table.number("T_end", positive=True)
