@@ -172,8 +172,20 @@ def test_a_second_writer_is_refused(tmp_path, plugins):
         holder.unlock()
 
 
-@pytest.mark.xfail(strict=False, reason="flaky in the full suite on a fresh clone (passes "
-                   "alone and within tests/study): under investigation, see the session note")
+def _running_in_group(pgid: int, wait: float) -> list[str]:
+    """Processes of the group that are not zombies, after giving helper processes that
+    exit on their own (multiprocessing's forkserver and resource tracker notice their
+    parent is gone) up to ``wait`` seconds: on a loaded machine that takes a moment."""
+    deadline = time.monotonic() + wait
+    while True:
+        lines = subprocess.run(["ps", "-o", "stat=,args=", "-g", str(pgid)],
+                               capture_output=True, text=True).stdout.splitlines()
+        running = [ln.strip() for ln in lines if ln.strip() and not ln.strip().startswith("Z")]
+        if not running or time.monotonic() > deadline:
+            return running
+        time.sleep(0.1)
+
+
 def test_ctrl_c_stops_the_workers_and_leaves_a_resumable_record(tmp_path, plugins):
     """SIGINT to the whole process group (what Ctrl-C in a terminal sends) while two
     worker processes run cases: exit 130, no process left, record resumable. (How fast it
@@ -196,15 +208,14 @@ def test_ctrl_c_stops_the_workers_and_leaves_a_resumable_record(tmp_path, plugin
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
     assert "interrupted: the record is resumable" in err and "Traceback" not in err
-    time.sleep(0.5)
-    left = subprocess.run(["ps", "-o", "stat=", "-g", str(proc.pid)], capture_output=True,
-                          text=True).stdout.split()
-    assert all(s.startswith("Z") for s in left)          # nothing runs on (zombies at most)
+    running = _running_in_group(proc.pid, wait=30.0)
+    assert running == [], running                         # nothing runs on (zombies at most)
     assert RunJournal(out).exists() and not RunJournal(out).live()
     with h5py.File(out, "r") as f:
         assert f.attrs["complete"] == 0
     resumed = run_study(load_study(study, plugins), output=out)
-    assert resumed.resumed >= 1 and resumed.exit_code == 0
+    assert resumed.resumed >= 1 and resumed.exit_code == 0, \
+        [(c.key, c.status, c.final) for c in resumed.record.cases]
     assert same_results(open_study(out), open_study(reference)) == []
 
 
