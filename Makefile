@@ -4,7 +4,7 @@ VENV    ?= .venv
 PY      := $(VENV)/bin/python
 STAMP   := $(VENV)/.installed-stamp
 
-.PHONY: setup demo test bench lint clean
+.PHONY: setup demo test bench lint clean bench-diagnose
 
 $(STAMP): pyproject.toml
 	python3 -m venv $(VENV)
@@ -29,7 +29,7 @@ demo: $(STAMP)
 # Python source is what the NumPy references check (a numba miscompile would differ).
 test: $(STAMP)
 	$(PY) -m pytest -q
-	NUMBA_DISABLE_JIT=1 $(PY) -m pytest -q tests/fe/test_kernels.py
+	NUMBA_DISABLE_JIT=1 $(PY) -m pytest -q tests/fe/test_kernels.py tests/fe/test_contact.py
 
 bench: $(STAMP)
 	$(PY) -m pip install -q -e '.[bench]'
@@ -38,7 +38,15 @@ bench: $(STAMP)
 	$(PY) bench/study.py
 	$(PY) bench/peer_skfem.py
 	$(PY) bench/gripper_3d_vs_2d.py
+	$(PY) bench/contact.py
+	$(PY) bench/sensitivities.py
 	$(PY) bench/scaling.py
+
+# The diagnosis proved on concealed effects (issue 6): one recording per candidate plus a
+# control, diagnosed blind; prints the confusion table, parameter recovery, RMS before and
+# after and the wall time per diagnosis (figures, not pass/fail; about 30-45 minutes).
+bench-diagnose: $(STAMP)
+	$(PY) bench/diagnose.py --json runs/bench_diagnose.json
 
 lint: $(STAMP)
 	$(PY) -m compileall -q src plugins bench tests

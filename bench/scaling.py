@@ -14,9 +14,12 @@ Prints figures; never passes or fails on time.
    and ~200 iterations), so that the largest size stays at about a minute.
 3. **3D scaling**: the gripper finger (studies/gripper3d_model.toml, hex27 and hex8) from
    2·10³ to 10⁵ unknowns over a shortened window, t = 0 … 30 s starting from a 10 s step
-   (``dt_initial``; the error control makes it 6–7 steps, ~30 Newton iterations).
+   (``dt_initial``; the error control makes it 6–7 steps).
 4. **The 3D goal run**: the whole gripper forward run (0–90 s) at ~10⁵ unknowns (hex27,
-   65 × 41 × 13 nodes).
+   65 × 41 × 13 nodes), with the factorisation kept over Newton iterations and steps
+   (modified Newton, the default from ``linsolve.REUSE`` unknowns) and, as the baseline
+   measured in the same run, with full Newton (a new tangent every iteration): the ratio
+   and the difference of the final shapes are printed.
 5. **Exponents**: least squares of log(cost) on log(unknowns).
 
 Each case runs in a fresh child process, so its **peak memory** is its own: the resident
@@ -71,9 +74,14 @@ def _window(kind: str, spec, full: bool):
     return np.array([0.0, 30.0]), dataclasses.replace(spec.options, dt_initial=10.0)
 
 
-def run_case(kind: str, nodes, element=None, full=False, solver="auto") -> dict:
-    """One forward run; the figures of one row of the tables."""
+def run_case(kind: str, nodes, element=None, full=False, solver="auto",
+             newton="auto") -> dict:
+    """One forward run; the figures of one row of the tables. ``newton="full"``: a new
+    tangent every iteration (no factorisation reuse)."""
     import dataclasses
+    from fourdp.fe import linsolve
+    if newton == "full":
+        linsolve.REUSE = {}
     spec = _spec(kind, nodes, element)
     times, opts = _window(kind, spec, full)
     opts = dataclasses.replace(opts, linear_solver=solver)
@@ -87,10 +95,12 @@ def run_case(kind: str, nodes, element=None, full=False, solver="auto") -> dict:
                solver=st["linear_solver"], wall=wall, cpu=cpu,
                assembly=st["time_assembly_s"], linear=st["time_linear_solve_s"],
                rss_mb=resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0)
+    out["newton_mode"] = newton
     if kind == "3d":
         from fourdp.plugins import plugin_manager
         d = plugin_manager().metrics.get("displacement")()
         out["d_mm"] = float(d.final(result.positions, spec.model))
+        out["final"] = result.final.tolist()
     return out
 
 
@@ -101,7 +111,8 @@ class _Captured(Exception):
 
 
 def capture_tangent(kind: str, nodes, k: int = 2):
-    """The k-th Newton matrix of a run (natural dof order), its element dofs and the mesh."""
+    """The k-th factorised Newton matrix of a run (natural dof order), its element dofs
+    and the mesh."""
     from fourdp.fe import linsolve
 
     store = {}
@@ -114,12 +125,12 @@ def capture_tangent(kind: str, nodes, k: int = 2):
             store["edofs"] = edofs.copy()
             return None
 
-        def solve(self, J, rhs, symmetric=True):
+        def factorize(self, J, symmetric=True):
             store["count"] = store.get("count", 0) + 1
             if store["count"] == k:
                 store["J"] = J.copy()
                 raise _Captured
-            return super().solve(J, rhs, symmetric)
+            return super().factorize(J, symmetric)
 
     linsolve.LINEAR_SOLVERS["capture"] = Capture
     try:
@@ -232,7 +243,7 @@ def child(argv) -> None:
     job = json.loads(argv[0])
     if job["what"] == "run":
         out = run_case(job["kind"], job["nodes"], job.get("element"), job.get("full", False),
-                       job.get("solver", "auto"))
+                       job.get("solver", "auto"), job.get("newton", "auto"))
     else:
         out = time_solvers(job["kind"], job["nodes"], job["methods"])
     print("RESULT " + json.dumps(out))
@@ -257,11 +268,12 @@ def fit_exponent(n, cost) -> float:
 def print_runs(title, rows):
     print(f"\n{title}")
     print(f"  {'nodes':>14s} {'el':>5s} {'unknowns':>8s} {'solver':>11s} {'steps':>5s} "
-          f"{'Newton':>6s} {'wall s':>8s} {'cpu s':>8s} {'asm s':>7s} {'lin s':>7s} "
-          f"{'ms/it':>8s} {'peak MB':>8s}")
+          f"{'Newton':>6s} {'factor':>6s} {'wall s':>8s} {'cpu s':>8s} {'asm s':>7s} "
+          f"{'lin s':>7s} {'ms/it':>8s} {'peak MB':>8s}")
     for r in rows:
         print(f"  {'×'.join(map(str, r['nodes'])):>14s} {r['element']:>5s} {r['unknowns']:8d} "
-              f"{r['solver']:>11s} {r['steps']:5d} {r['newton']:6d} {r['wall']:8.2f} "
+              f"{r['solver']:>11s} {r['steps']:5d} {r['newton']:6d} {r['factorizations']:6d} "
+              f"{r['wall']:8.2f} "
               f"{r['cpu']:8.2f} {r['assembly']:7.2f} {r['linear']:7.2f} "
               f"{1e3 * r['wall'] / r['newton']:8.1f} {r['rss_mb']:8.0f}"
               + (f"   d = {r['d_mm']:.3f} mm" if 'd_mm' in r else ""))
@@ -345,11 +357,17 @@ def main(quick: bool = False) -> None:
     for el in ("hex27", "hex8"):
         print_exponents(f"3D {el}", [r for r in rows3 if r["element"] == el])
 
-    # 4. the goal run
+    # 4. the goal run, and full Newton as the baseline of the same run
     goal = None
     if not quick:
         goal = in_child(what="run", kind="3d", nodes=list(GOAL_3D), full=True)
-        print_runs("4. The 3D goal run: the whole gripper forward run (0–90 s), hex27", [goal])
+        base = in_child(what="run", kind="3d", nodes=list(GOAL_3D), full=True, newton="full")
+        print_runs("4. The 3D goal run: the whole gripper forward run (0–90 s), hex27; "
+                   "modified Newton (default), then full Newton", [goal, base])
+        shift = np.abs(np.array(goal["final"]) - np.array(base["final"])).max()
+        print(f"  full / modified Newton: wall {base['wall'] / goal['wall']:.2f}×, CPU "
+              f"{base['cpu'] / goal['cpu']:.2f}×, factorisations {base['factorizations']} → "
+              f"{goal['factorizations']}; final shapes differ by {shift:.1e} mm")
 
     # 5. goals
     print("\n5. Goals (issue 7)")

@@ -72,15 +72,17 @@ def _point(positions, nodes) -> np.ndarray:
     return positions[:, nodes].mean(axis=1)
 
 
-def fixed_anchor(model) -> int | None:
-    """Rightmost node held by a ``fix`` constraint (lowest y among ties), or None."""
+def fixed_anchor(model) -> np.ndarray | None:
+    """The end of the fixed part: its rightmost nodes with the lowest y (one node in 2D,
+    the edge along z in 3D — a point is its nodes' mean, as the named tips are), or None
+    without a ``fix`` constraint."""
     X = model.mesh.X
     fixed = model.fixed_nodes()
     if fixed.size == 0:
         return None
-    xmax = X[fixed, 0].max()
-    cand = fixed[np.abs(X[fixed, 0] - xmax) < 1e-9 * max(1.0, abs(xmax))]
-    return int(cand[np.argmin(X[cand, 1])])
+    tol = 1e-9 * max(1.0, float(np.abs(X).max()))
+    right = fixed[np.abs(X[fixed, 0] - X[fixed, 0].max()) < tol]
+    return right[np.abs(X[right, 1] - X[right, 1].min()) < tol]
 
 
 def _anchor(model, spec) -> np.ndarray:
@@ -90,7 +92,7 @@ def _anchor(model, spec) -> np.ndarray:
     if a is None:
         raise UserError("this metric needs a fixed part (a 'fix' constraint) or an explicit "
                         "'anchor'")
-    return np.array([a])
+    return a
 
 
 def row(model, name: str) -> np.ndarray:
@@ -113,6 +115,27 @@ def _options(table, names):
                 values[n] = table.raw(n)
         table.finish()
     return values
+
+
+def _last(positions) -> np.ndarray:
+    """The last frame of a history (or a single frame) as a float copy."""
+    P = np.asarray(positions, float)
+    return (P[-1] if P.ndim == 3 else P).copy()
+
+
+def _unit(v: np.ndarray) -> np.ndarray:
+    n = np.linalg.norm(v)
+    return v / n if n > 0 else np.zeros_like(v)
+
+
+def _spread(g: np.ndarray, nodes: np.ndarray, d: np.ndarray) -> None:
+    """Add the gradient d of a node set's mean position to its nodes."""
+    np.add.at(g, nodes, d / len(nodes))
+
+
+def _dangle(c: np.ndarray) -> np.ndarray:
+    """d atan2(c_y, c_x) / dc."""
+    return np.array([-c[1], c[0]]) / float(c @ c)
 
 
 # --- metrics ----------------------------------------------------------------------------
@@ -141,6 +164,16 @@ class ChordLength(fourdp.Metric):
         return np.mean([np.sum(c * t, axis=-1) for c, t in self._vectors(positions, model)],
                        axis=0)
 
+    def gradient(self, positions, model):
+        P = _last(positions)
+        g = np.zeros_like(P)
+        for a, b in (("left_top", "right_top"), ("left_bottom", "right_bottom")):
+            na, nb = model.mesh.node_set(a), model.mesh.node_set(b)
+            c = P[nb].mean(axis=0) - P[na].mean(axis=0)
+            _spread(g, nb, 0.5 * _unit(c))
+            _spread(g, na, -0.5 * _unit(c))
+        return g
+
 
 class ChordFixed(fourdp.Metric):
     name = "chord_fixed"
@@ -159,6 +192,15 @@ class ChordFixed(fourdp.Metric):
         b = _point(positions, resolve_point(model, self.tip))
         return np.linalg.norm(b - a, axis=-1)
 
+    def gradient(self, positions, model):
+        P = _last(positions)
+        na, nb = _anchor(model, self.anchor), resolve_point(model, self.tip)
+        c = _unit(P[nb].mean(axis=0) - P[na].mean(axis=0))
+        g = np.zeros_like(P)
+        _spread(g, nb, c)
+        _spread(g, na, -c)
+        return g
+
 
 class BendingAngle(fourdp.Metric):
     name = "bending_angle"
@@ -172,24 +214,47 @@ class BendingAngle(fourdp.Metric):
     def from_table(cls, table):
         return cls(**_options(table, ("anchor", "tip")))
 
-    def evaluate(self, positions, model):
+    def _points(self, model):
+        """(tip nodes, anchor nodes, base edge nodes or None for a fixed part)."""
         tip = resolve_point(model, self.tip)
         if self.anchor is None and fixed_anchor(model) is None:
             bottom = row(model, "bottom")
-            e = positions[:, bottom[1], :2] - positions[:, bottom[0], :2]
+            return tip, bottom[:1], bottom[:2]
+        return tip, _anchor(model, self.anchor), None
+
+    def _angle(self, positions, model):
+        """The signed, unwrapped angle (rad) per frame."""
+        tip, anchor, edge = self._points(model)
+        base = 0.0
+        if edge is not None:
+            e = positions[:, edge[1], :2] - positions[:, edge[0], :2]
             base = np.arctan2(e[:, 1], e[:, 0])
-            anchor = bottom[:1]
-        else:
-            anchor = _anchor(model, self.anchor)
-            base = 0.0
         c = _point(positions, tip)[:, :2] - _point(positions, anchor)[:, :2]
         ang = np.unwrap(np.arctan2(c[:, 1], c[:, 0]) - base)
         X = model.mesh.X
         ref = X[tip, :2].mean(axis=0) - X[anchor, :2].mean(axis=0)
         ang0 = np.arctan2(ref[1], ref[0])
         # continuous from the as-printed angle, so a first frame near ±180° cannot flip it
-        ang = ang - 2 * np.pi * np.round((ang[0] - ang0) / (2 * np.pi))
-        return np.abs(np.degrees(ang))
+        return ang - 2 * np.pi * np.round((ang[0] - ang0) / (2 * np.pi))
+
+    def evaluate(self, positions, model):
+        return np.abs(np.degrees(self._angle(positions, model)))
+
+    def gradient(self, positions, model):
+        hist = np.asarray(positions, float)
+        hist = hist[None] if hist.ndim == 2 else hist
+        sign = np.sign(self._angle(hist, model)[-1]) * np.degrees(1.0)
+        P = hist[-1]
+        tip, anchor, edge = self._points(model)
+        g = np.zeros_like(P)
+        dc = _dangle(P[tip, :2].mean(axis=0) - P[anchor, :2].mean(axis=0))
+        _spread(g[:, :2], tip, sign * dc)
+        _spread(g[:, :2], anchor, -sign * dc)
+        if edge is not None:                    # the base angle is subtracted
+            de = _dangle(P[edge[1], :2] - P[edge[0], :2])
+            g[edge[1], :2] -= sign * de
+            g[edge[0], :2] += sign * de
+        return g
 
 
 def fit_circle(points: np.ndarray) -> tuple[np.ndarray, float]:
@@ -260,8 +325,23 @@ class Displacement(fourdp.Metric):
         nodes = resolve_point(model, self.point)
         return self._reduce(self._u(positions, model, nodes).mean(axis=1))
 
+    def gradient(self, positions, model):
+        P = _last(positions)
+        nodes = resolve_point(model, self.point)
+        u = P[nodes].mean(axis=0) - model.mesh.X[nodes].mean(axis=0)
+        if self.component == "magnitude":
+            d = _unit(u)
+        else:
+            d = np.zeros_like(u)
+            d[COMPONENTS.index(self.component)] = 1.0
+        g = np.zeros_like(P)
+        _spread(g, nodes, d)
+        return g
+
 
 class MaxDisplacement(Displacement):
+    gradient = fourdp.Metric.gradient   # a max over nodes: the differencing fallback
+
     name = "max_displacement"
     description = "largest displacement over a node set (magnitude, or a component's absolute value)"
 
@@ -277,13 +357,22 @@ class MaxDisplacement(Displacement):
         return np.abs(self._reduce(self._u(positions, model, nodes))).max(axis=1)
 
 
-def _segment_distance(p: np.ndarray, curve: np.ndarray) -> np.ndarray:
-    """Distance from points p (m, d) to the polyline ``curve`` (n, d)."""
+def _closest(p: np.ndarray, curve: np.ndarray):
+    """For points p (m, d) and the polyline ``curve`` (n, d): distances (m,), the nearest
+    segment (m,), its parameter t (m,) and the nearest points (m, d)."""
     a, b = curve[:-1], curve[1:]
     ab = b - a
     t = np.clip(np.einsum("mnd,nd->mn", p[:, None] - a[None], ab) / np.sum(ab * ab, axis=1), 0, 1)
     closest = a[None] + t[..., None] * ab[None]
-    return np.linalg.norm(p[:, None] - closest, axis=-1).min(axis=1)
+    dist = np.linalg.norm(p[:, None] - closest, axis=-1)
+    j = dist.argmin(axis=1)
+    m = np.arange(len(p))
+    return dist[m, j], j, t[m, j], closest[m, j]
+
+
+def _segment_distance(p: np.ndarray, curve: np.ndarray) -> np.ndarray:
+    """Distance from points p (m, d) to the polyline ``curve`` (n, d)."""
+    return _closest(p, curve)[0]
 
 
 class ShapeDistance(fourdp.Metric):
@@ -320,6 +409,69 @@ class ShapeDistance(fourdp.Metric):
         d = self.points.shape[1]
         return np.array([np.sqrt(np.mean(_segment_distance(self.points, P[nodes, :d]) ** 2))
                          for P in positions])
+
+    def gradient(self, positions, model):
+        """Envelope theorem: at the nearest point of a segment, d(dist²) moves its two ends
+        by −2(1 − t)(p − q) and −2t(p − q)."""
+        P = _last(positions)
+        nodes = row(model, self.row)
+        d = self.points.shape[1]
+        dist, j, t, q = _closest(self.points, P[nodes, :d])
+        rms = np.sqrt(np.mean(dist ** 2))
+        g = np.zeros_like(P)
+        if rms == 0.0:
+            return g
+        w = -(self.points - q) / (len(dist) * rms)          # d rms / d q
+        np.add.at(g, (nodes[j][:, None], np.arange(d)[None]), (1 - t)[:, None] * w)
+        np.add.at(g, (nodes[j + 1][:, None], np.arange(d)[None]), t[:, None] * w)
+        return g
+
+
+    def residuals(self, positions, model):
+        """Signed distances d_i/√m (2D; left of the row's direction positive), whose norm
+        is the metric: a least-squares optimiser fits them one by one. Smooth where a
+        point's nearest place is inside a segment; beyond a row's end the sign flips on
+        the end segment's line (keep target points alongside the row)."""
+        P = _last(positions)
+        nodes = row(model, self.row)
+        if self.points.shape[1] != 2 or P.shape[1] != 2:
+            return None
+        curve = P[nodes]
+        dist, j, t, q = _closest(self.points, curve)
+        ab = curve[j + 1] - curve[j]
+        side = _side(ab, self.points - q)
+        return side * dist / np.sqrt(len(dist))
+
+    def residuals_gradient(self, positions, model):
+        """d(residual_i)/d(positions), (m, nn, 2): at the nearest point q = a + t(b − a)
+        the signed distance moves by −(1 − t)·n and −t·n with the ends (n: the unit normal
+        inside a segment, the unit vector to the point at an end)."""
+        P = _last(positions)
+        nodes = row(model, self.row)
+        curve = P[nodes]
+        dist, j, t, q = _closest(self.points, curve)
+        ab = curve[j + 1] - curve[j]
+        normal = np.column_stack([-ab[:, 1], ab[:, 0]]) / np.linalg.norm(ab, axis=1)[:, None]
+        d = self.points - q
+        side = _side(ab, d)
+        at_end = (t <= 0.0) | (t >= 1.0)
+        u = normal.copy()
+        with np.errstate(invalid="ignore", divide="ignore"):
+            ends = side[:, None] * d / dist[:, None]
+        u[at_end & (dist > 0)] = ends[at_end & (dist > 0)]
+        m = len(dist)
+        g = np.zeros((m,) + P.shape)
+        g[np.arange(m), nodes[j]] = -(1 - t)[:, None] * u / np.sqrt(m)
+        g[np.arange(m), nodes[j + 1]] = -t[:, None] * u / np.sqrt(m)
+        return g
+
+
+def _side(ab: np.ndarray, d: np.ndarray) -> np.ndarray:
+    """+1 left of the segment direction ab, −1 right; +1 on its line beyond an end (a
+    residual there is the distance, not 0)."""
+    side = np.sign(ab[:, 0] * d[:, 1] - ab[:, 1] * d[:, 0])
+    side[side == 0] = 1.0
+    return side
 
 
 def _read_points(path: Path) -> np.ndarray:

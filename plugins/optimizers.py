@@ -17,6 +17,25 @@
     the bottom and of the top end points, not where their mean distance is smallest.
 ``nelder_mead``
     Several variables at once (the paper's stated future work), bounded simplex search.
+``lbfgsb``
+    Quasi-Newton with box bounds on J and its exact gradient dJ/dx: every evaluation is
+    one simulation with direct sensitivities (:mod:`fourdp.design.sensitivity`).
+``slsqp``
+    Sequential quadratic programming: the same gradients, bounds and the metric
+    constraints ``[[design.constraints]]`` (lower ≤ D_j ≤ upper) with their gradients.
+``least_squares``
+    J is a sum of squared residuals (D_i − T_i)/s_i (a shape target: one signed distance
+    per point): a trust-region Gauss–Newton (scipy ``least_squares``, bounds) on the
+    residuals with their exact jacobian — the fewest simulations when the targets can be
+    met.
+``cmaes``
+    CMA-ES (the ``cma`` package) and ``differential_evolution`` (scipy): population
+    methods for rugged, multi-modal problems (a material distribution); every generation
+    is simulated at once through a study executor's parallel map (``executor`` =
+    serial | processes | dask, ``workers``).
+
+The gradient and population methods work on the variables scaled to [0, 1] by their
+bounds, so a length in mm and a fraction weigh alike.
 """
 
 from __future__ import annotations
@@ -26,6 +45,8 @@ from scipy import optimize
 
 import fourdp
 from fourdp.design import Optimizer, Outcome
+from fourdp.errors import UserError
+from fourdp.study.executors import make_executor
 
 
 class BoundedScalar(Optimizer):
@@ -105,6 +126,164 @@ class NelderMead(Optimizer):
         return Outcome(np.asarray(res.x, float), bool(res.success), str(res.message))
 
 
+class _Scaled:
+    """The design box mapped to [0, 1]ⁿ: z ↔ x = lower + z·(upper − lower)."""
+
+    def __init__(self, problem):
+        self.lo, hi = problem.bounds.T
+        self.width = hi - self.lo
+        self.z0 = (problem.x0 - self.lo) / self.width
+
+    def x(self, z):
+        return self.lo + np.clip(np.asarray(z, float), 0.0, 1.0) * self.width
+
+
+class LBFGSB(Optimizer):
+    name = "lbfgsb"
+    description = "L-BFGS-B on J with exact gradients from direct sensitivities (bounds)"
+
+    defaults = {"ftol": 1e-12, "gtol": 1e-9, "max_evaluations": 200}
+
+    def run(self, problem) -> Outcome:
+        box = _Scaled(problem)
+
+        def fun(z):
+            J, g = problem.value_and_gradient(box.x(z))
+            return J, g * box.width
+
+        res = optimize.minimize(fun, box.z0, jac=True, method="L-BFGS-B",
+                                bounds=[(0.0, 1.0)] * box.z0.size,
+                                options=dict(ftol=self.ftol, gtol=self.gtol,
+                                             maxfun=self.max_evaluations))
+        return Outcome(box.x(res.x), bool(res.success), str(res.message))
+
+
+class SLSQP(Optimizer):
+    name = "slsqp"
+    description = "SLSQP with exact gradients: bounds and metric constraints"
+    constraints = True
+
+    defaults = {"ftol": 1e-12, "max_evaluations": 100}
+
+    def run(self, problem) -> Outcome:
+        box = _Scaled(problem)
+        n_obj = problem.targets.size
+
+        def ev(z):
+            return problem.evaluate(box.x(z), gradient=True)
+
+        cons = []
+        for c in problem.constraints:
+            i = n_obj + c.index
+            for bound, sign in ((c.lower, 1.0), (c.upper, -1.0)):
+                if bound is None:
+                    continue
+                cons.append({"type": "ineq",
+                             "fun": lambda z, i=i, b=bound, s=sign: s * (ev(z).metrics[i] - b),
+                             "jac": lambda z, i=i, s=sign: s * ev(z).jacobian[i] * box.width})
+        res = optimize.minimize(lambda z: ev(z).objective, box.z0,
+                                jac=lambda z: ev(z).gradient * box.width, method="SLSQP",
+                                bounds=[(0.0, 1.0)] * box.z0.size, constraints=cons,
+                                options=dict(ftol=self.ftol, maxiter=self.max_evaluations))
+        return Outcome(box.x(res.x), bool(res.success), str(res.message))
+
+
+class LeastSquares(Optimizer):
+    name = "least_squares"
+    description = "trust-region Gauss–Newton on the residuals, exact jacobians (bounds)"
+
+    defaults = {"xtol": 1e-10, "ftol": 1e-12, "gtol": 1e-12, "max_evaluations": 100}
+
+    def run(self, problem) -> Outcome:
+        """J = Σ r_i², r_i = (D_i − T_i)/s_i — or a metric's own residuals (the signed
+        distances of shape_distance's points) when its target is 0: the sensitivities give
+        their jacobian, so Gauss–Newton needs no second derivatives."""
+        box = _Scaled(problem)
+        n = problem.targets.size
+
+        def ev(z):
+            return problem.evaluate(box.x(z), gradient=True)
+
+        def residuals(z):
+            e = ev(z)
+            if e.residuals is not None:          # a metric's own residuals (shape points)
+                return e.residuals
+            return (e.metrics[:n] - problem.targets) / problem.scales
+
+        def jacobian(z):
+            e = ev(z)
+            if e.residual_jacobian is not None:
+                return e.residual_jacobian * box.width
+            return e.jacobian[:n] / problem.scales[:, None] * box.width
+
+        res = optimize.least_squares(residuals, box.z0, jac=jacobian,
+            bounds=(0.0, 1.0), method="trf", xtol=self.xtol, ftol=self.ftol, gtol=self.gtol,
+            max_nfev=self.max_evaluations)
+        return Outcome(box.x(res.x), bool(res.success), str(res.message))
+
+
+class _Population(Optimizer):
+    """Shared by the population methods: a generation is simulated through an executor."""
+
+    choices = {"executor": ("serial", "processes", "dask")}
+
+    def generation(self, problem, box, Z, map_) -> np.ndarray:
+        evs = problem.evaluate_many([box.x(z) for z in Z], map_)
+        return np.array([e.objective for e in evs])
+
+    def mapper(self):
+        return make_executor(self.executor, self.workers or None).mapper()
+
+
+class CMAES(_Population):
+    name = "cmaes"
+    description = "CMA-ES (cma package), each generation simulated in parallel"
+
+    defaults = {"sigma": 0.3, "population": 0, "max_evaluations": 400, "xtol": 1e-4,
+                "ftol": 1e-10, "seed": 1, "executor": "processes", "workers": 0}
+
+    def run(self, problem) -> Outcome:
+        try:
+            import cma
+        except ImportError:
+            raise UserError("optimizer 'cmaes' needs the cma package: pip install cma") from None
+        box = _Scaled(problem)
+        opts = {"bounds": [0.0, 1.0], "maxfevals": self.max_evaluations, "seed": self.seed,
+                "tolx": self.xtol, "tolfun": self.ftol, "verbose": -9}
+        if self.population:
+            opts["popsize"] = self.population
+        es = cma.CMAEvolutionStrategy(box.z0, self.sigma, opts)
+        with self.mapper() as map_:
+            while not es.stop():
+                Z = es.ask()
+                es.tell(Z, list(self.generation(problem, box, Z, map_)))
+        best = problem.best()
+        stop = ", ".join(f"{k} = {v:g}" if isinstance(v, float) else str(k)
+                         for k, v in es.stop().items())
+        return Outcome(best.x, "maxfevals" not in es.stop(), f"CMA-ES stopped: {stop}")
+
+
+class DifferentialEvolution(_Population):
+    name = "differential_evolution"
+    description = "scipy differential evolution, each generation simulated in parallel"
+
+    defaults = {"population": 10, "max_evaluations": 400, "ftol": 1e-6, "seed": 1,
+                "executor": "processes", "workers": 0}
+
+    def run(self, problem) -> Outcome:
+        box = _Scaled(problem)
+        n = box.z0.size
+        size = self.population * n
+        with self.mapper() as map_:
+            res = optimize.differential_evolution(
+                lambda Z: self.generation(problem, box, np.asarray(Z).T, map_),
+                [(0.0, 1.0)] * n, x0=box.z0, popsize=self.population, tol=self.ftol,
+                maxiter=max(1, self.max_evaluations // size - 1), seed=self.seed,
+                polish=False, vectorized=True, updating="deferred")
+        return Outcome(box.x(res.x), bool(res.success), str(res.message))
+
+
 @fourdp.hookimpl
 def fourdp_register_optimizers():
-    return [BoundedScalar, BracketRoot, NelderMead]
+    return [BoundedScalar, BracketRoot, NelderMead, LBFGSB, SLSQP, LeastSquares, CMAES,
+            DifferentialEvolution]

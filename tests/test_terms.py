@@ -1,17 +1,27 @@
-"""Physics terms (springs, rigid-plane contact) against closed forms and force balance."""
+"""Physics terms (springs, rigid plane and circle, self-contact) against closed forms,
+finite differences, force balance and an interpenetration measure independent of the
+contact search (fourdp.fe.contact.interpenetration, itself checked in
+tests/fe/test_contact.py)."""
 
 from __future__ import annotations
+
+from pathlib import Path
 
 import numpy as np
 import pytest
 import scipy.sparse as sp
+import scipy.sparse.linalg  # noqa: F401  (sp.linalg)
 
 import fourdp
-from fourdp.modelfile import build_model
+from fourdp.fe.contact import interpenetration
+from fourdp.modelfile import build_model, load_model, read_model_data
 
 PLUGINS = fourdp.plugin_manager()
 Springs = PLUGINS.terms.get("springs")
 Plane = PLUGINS.terms.get("rigid_plane")
+Circle = PLUGINS.terms.get("rigid_circle")
+SelfContact = PLUGINS.terms.get("self_contact")
+STUDIES = Path(__file__).resolve().parents[1] / "studies"
 
 
 def _block(nodes=(5, 3), length=4.0, nu=0.3):
@@ -53,6 +63,7 @@ def test_rigid_plane_carries_the_load_by_penetration_force_balance():
 @pytest.mark.parametrize("make", [
     lambda mesh: Springs(mesh.node_set("left"), [3.0, 0.0]),
     lambda mesh: Plane([0.0, 0.3], [0.2, 1.0], 50.0),
+    lambda mesh: Circle([2.0, -1.0], 1.5, 40.0),
 ])
 def test_term_tangent_matches_finite_differences(make):
     """The tangent triplets equal the central difference of the term residual."""
@@ -102,3 +113,251 @@ def test_terms_from_a_model_file(tmp_path):
     data["terms"][0]["kind"] = "magnet"
     with pytest.raises(fourdp.UserError, match="unknown term 'magnet'.*rigid_plane"):
         build_model(data, tmp_path / "m.toml", PLUGINS)
+
+
+def test_cylinder_tangent_in_3d_matches_finite_differences():
+    """A cylinder about an oblique axis cutting a hex8 box: tangent = central differences
+    of the residual, and the residual = the gradient of the penalty energy."""
+    mesh = fourdp.strip_mesh(4.0, [("a", 1.0)], nodes=(5, 3, 3), element="hex8", width=1.0)
+    model = fourdp.Model(mesh)
+    model.set_subregion("a", fourdp.Material("a", E=1.0, nu=0.3))
+    term = Circle([2.0, -0.8, 0.5], 1.2, 30.0, axis=[0.3, 0.0, 1.0])
+    model.add_term(term)
+    rng = np.random.default_rng(4)
+    u = rng.normal(scale=0.1, size=mesh.n_dofs)
+    assert np.count_nonzero(term.gaps(u) < 0) >= 2
+    R, i, j, v = term.evaluate(u, 0.0)
+    K = sp.coo_matrix((v, (i, j)), shape=(u.size,) * 2).toarray()
+    d = rng.normal(size=u.size)
+    h = 1e-7
+    fd = (term.evaluate(u + h * d, 0.0)[0] - term.evaluate(u - h * d, 0.0)[0]) / (2 * h)
+    assert np.allclose(K @ d, fd, rtol=1e-6, atol=1e-9)
+    dE = (term.energy(u + h * d, 0.0) - term.energy(u - h * d, 0.0)) / (2 * h)
+    assert R @ d == pytest.approx(dE, rel=1e-6)
+
+
+def test_self_contact_tangent_matches_finite_differences():
+    """The self-contact term's tangent equals the central difference of its residual on
+    an analytically curled strip that penetrates itself (pairs unchanged by the step)."""
+    mesh = fourdp.strip_mesh(60.0, [("a", 2.0)], nodes=(61, 5))
+    model = fourdp.Model(mesh)
+    model.set_subregion("a", fourdp.Material("a", E=1.0, nu=0.3))
+    term = SelfContact(5.0, exclude=3.0, depth=1.0)
+    model.add_term(term)
+    X = mesh.X
+    R0 = 60.0 / (2 * np.pi * 1.1)
+    theta = X[:, 0] / R0
+    r = R0 + X[:, 1] - 1.8 * X[:, 0] / 60.0
+    u = (np.column_stack([-r * np.sin(theta), -r * np.cos(theta)]) - X).ravel()
+    R, i, j, v = term.evaluate(u, 0.0)
+    assert np.count_nonzero(term.pairs(u)[0] >= 0) >= 5
+    K = sp.coo_matrix((v, (i, j)), shape=(u.size,) * 2).toarray()
+    d = np.random.default_rng(1).normal(size=u.size)
+    h = 1e-6
+    fd = (term.evaluate(u + h * d, 0.0)[0] - term.evaluate(u - h * d, 0.0)[0]) / (2 * h)
+    assert np.allclose(K @ d, fd, rtol=1e-6, atol=1e-9 * np.abs(fd).max())
+    assert term.energy(u, 0.0) == pytest.approx(
+        0.5 * 5.0 * np.sum(term.pairs(u)[1] ** 2), rel=1e-14)
+
+
+def test_newton_on_self_contact_converges_quadratically():
+    """Nodes tied by springs (s = 5 N/mm) to a self-penetrating curl, pushed apart by
+    self-contact (k = 5 N/mm): Newton on Π = ½s|u − u₀|² + ½kΣg² reaches |r| < 1e-11 N
+    and, once the contact set is fixed, each residual is below 10·(previous)² (or at
+    round-off) — the signature of an exact tangent (a wrong one converges linearly)."""
+    mesh = fourdp.strip_mesh(60.0, [("a", 2.0)], nodes=(61, 5))
+    model = fourdp.Model(mesh)
+    model.set_subregion("a", fourdp.Material("a", E=1.0, nu=0.3))
+    term = SelfContact(5.0, exclude=3.0, depth=1.0)
+    model.add_term(term)
+    X = mesh.X
+    R0 = 60.0 / (2 * np.pi * 1.1)
+    theta = X[:, 0] / R0
+    r = R0 + X[:, 1] - 1.8 * X[:, 0] / 60.0
+    u0 = (np.column_stack([-r * np.sin(theta), -r * np.cos(theta)]) - X).ravel()
+    u = u0.copy()
+    norms = []
+    for _ in range(20):
+        Rc, i, j, v = term.evaluate(u, 0.0)
+        res = 5.0 * (u - u0) + Rc
+        norms.append(np.abs(res).max())
+        if norms[-1] < 1e-11:
+            break
+        K = 5.0 * sp.identity(u.size, format="csr") + sp.csr_matrix((v, (i, j)), shape=(u.size,) * 2)
+        u -= sp.linalg.spsolve(K.tocsc(), res)
+    assert norms[0] > 0.1 and norms[-1] < 1e-11 and len(norms) <= 10
+    tail = [n for n in norms if n < 1e-2]
+    assert len(tail) >= 2
+    assert all(b < 10 * a * a or b < 1e-11 for a, b in zip(tail, tail[1:]))
+
+
+@pytest.mark.parametrize("obstacle", ["plane", "circle"])
+def test_cantilever_tip_stops_at_the_obstacle_closed_form(obstacle):
+    """A cantilever (40 × 2 mm, plane stress) with a tip load P that would deflect it by
+    δ = P L³/3EI + P L/κGA (Timoshenko) rests on an obstacle g₀ = δ/2 below its tip: the
+    tip stops at the obstacle (to the penetration F/k) and the obstacle carries
+    F = (P − k_b g₀)/(1 + k_b/k), k_b the beam's tip stiffness — half the load."""
+    L, h, E, nu, k = 40.0, 2.0, 100.0, 0.3, 10.0
+    mesh = fourdp.strip_mesh(L, [("a", h)], nodes=(41, 5))
+    model = fourdp.Model(mesh, plane="stress")
+    model.set_subregion("a", fourdp.Material("a", E=E, nu=nu, viscosity=1.0))
+    model.fix("left")
+    I, G = h ** 3 / 12.0, E / (2 * (1 + nu))
+    k_b = 1.0 / (L ** 3 / (3 * E * I) + L / (5.0 / 6.0 * G * h))
+    P = k_b * 0.4                                         # free tip deflection 0.4 mm (1% of L)
+    tip = mesh.node_set("right")
+    model.add_nodal_force(tip, [0.0, -P / tip.size])
+    g0 = 0.2
+    term = Plane([0.0, -g0], [0.0, 1.0], k) if obstacle == "plane" else \
+        Circle([L, -g0 - 5.0], 5.0, k)
+    model.add_term(term)
+    r = model.simulate([0.0, 1.0])
+    u = r.displacements[-1].ravel()
+    c = term.contact(u)
+    F = (P - k_b * g0) / (1 + k_b / k)
+    assert list(c["nodes"]) == list(mesh.node_set("right_bottom"))
+    assert c["force"][1] == pytest.approx(F, rel=0.005)          # measured: −0.19%
+    corner = r.displacements[-1][mesh.node_set("right_bottom")[0]]
+    # (on the circle the corner also slides 0.01 mm along x, where the top is 1e-5 lower)
+    assert corner[1] == pytest.approx(-g0 - c["force"][1] / k, abs=1e-9 if obstacle == "plane"
+                                      else 1e-4)
+    # global equilibrium: the clamp takes what the obstacle does not (reactions are the
+    # forces the part puts on its supports: load plus contact force)
+    assert r.reactions.reshape(-1, 2).sum(axis=0)[1] == pytest.approx(c["force"][1] - P,
+                                                                      rel=1e-4)
+
+
+def _fig2b(length, contact):
+    data = read_model_data(STUDIES / ("fig2b_contact.toml" if contact else "fig2b_forward.toml"))
+    data["geometry"]["length"] = length
+    spec = build_model(data, STUDIES / "fig2b_contact.toml", PLUGINS)
+    return spec, spec.model.simulate(spec.times, spec.options)
+
+
+@pytest.mark.parametrize("length,without", [(73.81, 0.3), (80.0, 2.0)])
+def test_ring_no_longer_passes_through_itself(length, without):
+    """Fig. 2(b): the calibrated 73.81 mm ring (top corners cross) and an 80 mm strip
+    (curls past a full ring) interpenetrate by more than ``without`` mm without contact;
+    with studies/fig2b_contact.toml's self-contact the penetration is below 0.005 mm and
+    the contact forces are self-equilibrated."""
+    free_spec, free = _fig2b(length, contact=False)
+    assert interpenetration(free_spec.model.mesh, free.positions[-1], 6.0) > without
+    spec, res = _fig2b(length, contact=True)
+    assert interpenetration(spec.model.mesh, res.positions[-1], 6.0) < 0.005
+    c = spec.model.terms[0].contact(res.displacements[-1].ravel())
+    assert c["nodes"].size > 0 and c["force"] > 0
+    assert np.abs(c["forces"].sum(axis=0)).max() < 1e-12 * c["force"]
+
+
+def test_strip_stops_on_its_fixed_block():
+    """Table 1's bilayer (h = 1 mm) made 80 mm long curls round into its own fixed block
+    (> 2 mm deep) without contact; with self-contact it rests on it (< 0.005 mm)."""
+    data = read_model_data(STUDIES / "table1_model.toml")
+    data["geometry"]["length"] = 80.0
+    data["geometry"]["layers"][1]["thickness"] = 1.0
+    depths = []
+    for terms in ([], [{"kind": "self_contact", "stiffness": 10.0}]):
+        data["terms"] = terms
+        spec = build_model(data, STUDIES / "table1_model.toml", PLUGINS)
+        res = spec.model.simulate(spec.times, spec.options)
+        depths.append(interpenetration(spec.model.mesh, res.positions[-1], 6.0))
+    assert depths[0] > 2.0 and depths[1] < 0.005
+
+
+def test_two_fingers_on_a_cylinder_force_balance():
+    """studies/gripper_cylinder.toml (coarser mesh): the cylinder carries minus the sum of
+    the contact forces on the fingers; each finger's clamp reaction equals the contact
+    force on it (the swelling is self-equilibrated); the mirror-image fingers press with
+    mirror-image forces, so the net force on the cylinder lies along the fingers; no
+    finger node is inside the cylinder by more than 0.05 mm (stiffness 2 N/mm)."""
+    data = read_model_data(STUDIES / "gripper_cylinder.toml")
+    data["mesh"]["nodes"] = [21, 11]
+    spec = build_model(data, STUDIES / "gripper_cylinder.toml", PLUGINS)
+    res = spec.model.simulate(spec.times, spec.options)
+    u = res.displacements[-1].ravel()
+    cyl = next(t for t in spec.model.terms if t.kind == "rigid_circle")
+    c = cyl.contact(u)
+    assert len(c["regions"]) == 2 and c["nodes"].size >= 2
+    per_body = c["body_forces"]
+    assert np.allclose(per_body.sum(axis=0), c["force"], rtol=1e-12)
+    reactions = res.reactions.reshape(-1, 2)
+    mesh = spec.model.mesh
+    for b in (0, 1):
+        clamp = reactions[mesh.node_set(f"body_{b}")].sum(axis=0)
+        assert np.allclose(clamp, per_body[b], rtol=1e-3, atol=1e-3 * np.abs(per_body).max())
+    assert per_body[0] == pytest.approx(per_body[1] * [1.0, -1.0], rel=1e-6)
+    assert abs(c["force"][1]) < 1e-9 * abs(c["force"][0])
+    inside = cyl.radius - np.linalg.norm(res.positions[-1] - cyl.center, axis=1)
+    assert inside.max() < 0.05
+    for region in c["regions"]:
+        assert 0.0 < region["arc"] < np.pi * cyl.radius
+
+
+@pytest.mark.parametrize("term,field,message", [
+    ({"kind": "rigid_circle", "center": [0.0, -5.0], "radius": -1.0, "stiffness": 1.0},
+     "radius", "must be > 0"),
+    ({"kind": "rigid_circle", "center": [0.0, -5.0], "radius": 1.0, "stiffness": 0.0},
+     "stiffness", "must be > 0"),
+    ({"kind": "rigid_circle", "center": [0.0, -5.0, 1.0], "radius": 1.0, "stiffness": 1.0},
+     "terms", "center needs 2 coordinates"),
+    ({"kind": "self_contact", "stiffness": -2.0}, "stiffness", "must be > 0"),
+    ({"kind": "self_contact", "stiffness": 2.0, "nodes": "fingertip"}, "nodes", "fingertip"),
+    ({"kind": "self_contact", "stiffness": 2.0, "radius": 1.0}, "radius", "unknown field"),
+])
+def test_contact_terms_reject_bad_input_in_one_line(tmp_path, term, field, message):
+    """Bad contact input is a UserError naming the file and the field."""
+    data = {
+        "geometry": {"length": 4.0, "layers": [{"name": "a", "thickness": 1.0, "material": "m"}]},
+        "mesh": {"nodes": [5, 3]},
+        "materials": {"m": {"model": "elastomer", "E": 10.0, "nu": 0.3}},
+        "terms": [term],
+        "time": {"end": 1.0},
+    }
+    with pytest.raises(fourdp.UserError, match=message) as err:
+        build_model(data, tmp_path / "m.toml", PLUGINS)
+    text = str(err.value)
+    assert "m.toml" in text and field in text and "\n" not in text
+
+
+def test_simulate_summary_reports_the_contact_force(tmp_path):
+    """`studyctl simulate --json` on a bilayer curling onto a floor lists the plane's
+    contact force; it equals the force recomputed from the written result's final
+    positions (equal and opposite on part and obstacle)."""
+    import json
+
+    from click.testing import CliRunner
+
+    from fourdp.cli import studyctl
+    text = (Path(__file__).parent / "data" / "small.toml").read_text(encoding="utf-8")
+    path = tmp_path / "floor.toml"
+    path.write_text(text + '\n[[terms]]\nkind = "rigid_plane"\npoint = [0.0, -0.3]\n'
+                    'normal = [0.0, 1.0]\nstiffness = 5.0\n', encoding="utf-8")
+    out = tmp_path / "floor.h5"
+    result = CliRunner().invoke(studyctl, ["simulate", str(path), "--json", "--output", str(out)])
+    assert result.exit_code == 0, result.output
+    (floor,) = json.loads(result.stdout)["terms"]
+    assert floor["kind"] == "rigid_plane" and floor["nodes_in_contact"] >= 1
+    assert floor["force_on_obstacle_N"] == [-f for f in floor["force_on_part_N"]]
+    spec = load_model(path)
+    x = fourdp.open_result(out)["position"].values[-1]
+    term = spec.model.terms[0]
+    c = term.contact((x - spec.model.mesh.X).ravel())
+    assert floor["force_on_part_N"] == pytest.approx(c["force"].tolist(), rel=1e-9)
+    assert c["force"][1] > 0
+
+
+def test_mirror_plane_through_the_part_is_a_one_line_error(tmp_path):
+    """[geometry] mirror_y inside the part's y range: UserError naming the field."""
+    data = {
+        "geometry": {"length": 4.0, "mirror_y": 0.5,
+                     "layers": [{"name": "a", "thickness": 1.0, "material": "m"}]},
+        "mesh": {"nodes": [5, 3]},
+        "materials": {"m": {"model": "elastomer", "E": 10.0, "nu": 0.3}},
+        "time": {"end": 1.0},
+    }
+    with pytest.raises(fourdp.UserError, match="must not cut the part") as err:
+        build_model(data, tmp_path / "m.toml", PLUGINS)
+    assert "geometry.mirror_y" in str(err.value) and "m.toml" in str(err.value)
+    data["geometry"]["mirror_y"] = -1.0
+    mesh = build_model(data, tmp_path / "m.toml", PLUGINS).model.mesh
+    assert mesh.n_nodes == 2 * 15 and mesh.X[:, 1].min() == pytest.approx(-3.0)

@@ -130,3 +130,32 @@ def test_study_file_reads_and_bad_files_are_one_line_exit_2(tmp_path, plugins):
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()
     assert len(lines) == 1 and "uncertainty.inputs[1].paths" in lines[0] and "eap_6" in lines[0]
+
+
+def test_studyctl_uncertainty_command(tmp_path):
+    """`studyctl uncertainty FILE --json` on a coarse copy of the gripper files: one JSON
+    object whose comparison holds the paper's six fingers (mean 14.869 mm, sd 0.578 mm,
+    arithmetic on the published values) against the nominal prediction at the given
+    design; a bad --samples is one line, exit 2."""
+    import json
+    import shutil
+    from click.testing import CliRunner
+    from fourdp.cli import studyctl
+    for f in STUDIES.glob("gripper_*.toml"):
+        shutil.copy(f, tmp_path / f.name)
+    model = tmp_path / "gripper_model.toml"
+    model.write_text(model.read_text().replace("nodes = [31, 21]", "nodes = [11, 11]"))
+    u = tmp_path / "gripper_uncertainty.toml"
+    u.write_text(u.read_text().replace("# design_value = 32.85", "design_value = 33.0"))
+    res = CliRunner().invoke(studyctl, ["uncertainty", str(u), "--json", "--method", "linear"])
+    assert res.exit_code == 0, res.output
+    out = json.loads(res.stdout)
+    cmp = out["comparison"]
+    assert cmp["measured_mean"] == pytest.approx(14.8687, abs=1e-4)
+    assert cmp["measured_sd"] == pytest.approx(0.5776, abs=1e-4)
+    assert cmp["difference"] == pytest.approx(cmp["measured_mean"] - out["nominal"])
+    assert out["mc_sd"] is None and out["linear_sd"] > 0
+    assert out["design_x"] == [33.0]
+    res = CliRunner().invoke(studyctl, ["uncertainty", str(u), "--samples", "1"])
+    assert res.exit_code == 2
+    assert len(res.stderr.strip().splitlines()) == 1 and "--samples" in res.stderr

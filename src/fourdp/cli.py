@@ -40,8 +40,10 @@ class App:
         """Built on first use, so commands that need no plugins never load them."""
         if self._plugins is None:
             for d in self.plugin_dirs:
-                if not Path(d).is_dir():
-                    raise UserError("plugin directory not found", file=d, field="--plugins")
+                path = Path(d)
+                if not (path.is_dir() or (path.is_file() and path.suffix == ".py")):
+                    raise UserError("not found: give a plugin directory or a .py file",
+                                    file=d, field="--plugins")
             self._plugins = plugin_manager(self.plugin_dirs, trace=self.trace_hooks)
         return self._plugins
 
@@ -76,8 +78,8 @@ class _Group(click.Group):
 
 @click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})
 @click.option("--debug", is_flag=True, help="Show tracebacks of errors.")
-@click.option("--plugins", "plugin_dirs", multiple=True, metavar="DIR",
-              help="A directory of one-file plugins (repeatable).")
+@click.option("--plugins", "plugin_dirs", multiple=True, metavar="PATH",
+              help="A directory of one-file plugins, or one .py file (repeatable).")
 @click.option("--trace-hooks", is_flag=True, help="Log every plugin hook call to stderr.")
 @click.version_option(package_name="fourdp")
 @click.pass_context
@@ -141,6 +143,9 @@ def simulate(app: App, model_file: str, as_json: bool, output: str | None,
         "wall_time_s": float(result.stats["wall_time_s"]),
         "result_file": str(path),
     }
+    terms = _term_summaries(model, result)
+    if terms:
+        summary["terms"] = terms
     if as_json:
         click.echo(json.dumps(summary))
         return
@@ -157,11 +162,27 @@ def simulate(app: App, model_file: str, as_json: bool, output: str | None,
         ("wall time", f"{summary['wall_time_s']:.2f} s"),
         ("integrator", summary["integrator"]),
     ]
+    rows += [(f"{t['kind']}: {key}", _figure(value)) for t in terms for key, value in t.items()
+             if key != "kind"]
     for row in rows:
         table.add_row(*row)
     out = app.out()
     out.print(table)
     out.print(f"result written to {path}")
+
+
+def _term_summaries(model, result) -> list[dict]:
+    """What each physics term reports at the end of a run (a contact force, …)."""
+    u = result.displacements[-1].ravel()
+    t = float(result.times[-1])
+    found = [(term.kind, term.summary(u, t)) for term in model.terms]
+    return [{"kind": kind, **figures} for kind, figures in found if figures]
+
+
+def _figure(value) -> str:
+    if isinstance(value, list):
+        return "(" + ", ".join(_figure(v) for v in value) + ")"
+    return f"{value:.4g}" if isinstance(value, float) else str(value)
 
 
 @studyctl.command("plugins")
@@ -346,6 +367,9 @@ def run_study_command(app: App, study_file: str, output: str | None, executor: s
                "cases_resumed": result.resumed, "wall_time_s": round(result.wall_time_s, 3),
                "counts": status["counts"], "failures": result.failures(),
                "exit_code": result.exit_code, "cases": status["cases"]}
+    if result.results:          # a chained study: its named results, also at the top level
+        summary |= {"results": result.results} | {k: r["value"] for k, r in
+                                                   result.results.items()}
     if as_json:
         click.echo(json.dumps(summary))
     else:
@@ -357,6 +381,10 @@ def run_study_command(app: App, study_file: str, output: str | None, executor: s
         else:
             out.print(f"{result.simulated} simulations in {result.wall_time_s:.1f} s "
                       f"({result.executor}); record written to {result.output}")
+        if result.results:
+            from .study.stages import results_table
+            from .study.tables import to_rich
+            out.print(to_rich(results_table(result.record)))
     if result.interrupted:
         click.echo(f"interrupted: the record is resumable — run `studyctl run {study_file}` "
                    "again to continue", err=True)
@@ -454,9 +482,14 @@ def table_command(app: App, record_file: str, measured: str | None, csv_out: str
 
 
 def _register_subcommands() -> None:
-    """Commands that live with their own package (``studyctl diagnose``)."""
+    """Commands that live with their own module (``studyctl diagnose``, ``uncertainty``,
+    ``fit-strain``)."""
     from .diagnose.command import diagnose_command
     studyctl.add_command(diagnose_command)
+    from .uncertainty_command import uncertainty_command
+    studyctl.add_command(uncertainty_command)
+    from .fitstrain import fit_strain_command
+    studyctl.add_command(fit_strain_command)
 
 
 _register_subcommands()

@@ -6,6 +6,9 @@ from typing import ClassVar
 
 import numpy as np
 
+#: central-difference step of the fallback gradient, relative to the part's size
+FD_STEP = 1e-6
+
 
 class Metric:
     """A number measured on a deformed shape: chord length, bending angle, displacement.
@@ -36,6 +39,35 @@ class Metric:
         backwards: a signed chord crosses zero there instead of touching it.
         """
         return self.evaluate(positions, model)
+
+    def gradient(self, positions: np.ndarray, model) -> np.ndarray:
+        """d(metric of the last frame)/d(last frame's nodal positions), (nn, dim).
+
+        Sensitivities and gradient optimisers need it. This fallback takes central
+        differences node by node (2·nn·dim evaluations); a metric with a closed form
+        overrides it.
+        """
+        P = np.array(positions, float)
+        P = P[None] if P.ndim == 2 else P
+        h = FD_STEP * max(float(np.ptp(model.mesh.X, axis=0).max()), 1.0)
+        grad = np.zeros(P.shape[1:])
+        for idx in np.ndindex(*grad.shape):
+            vals = []
+            for sign in (1.0, -1.0):
+                Q = P.copy()
+                Q[(-1,) + idx] += sign * h
+                vals.append(self.evaluate(Q, model)[-1])
+            grad[idx] = (vals[0] - vals[1]) / (2 * h)
+        return grad
+
+    def residuals(self, positions: np.ndarray, model) -> np.ndarray | None:
+        """Optional: a vector r of the last frame whose norm is the metric (the signed
+        distances of a shape's points), so a least-squares optimiser can fit its parts
+        one by one; with :meth:`residuals_gradient` (m, nn, dim). None: no such split."""
+        return None
+
+    def residuals_gradient(self, positions: np.ndarray, model) -> np.ndarray:
+        raise NotImplementedError(f"{self.name} has no residuals")
 
     def final(self, positions: np.ndarray, model) -> float:
         """The metric of the last frame (what an inverse design compares with its target)."""

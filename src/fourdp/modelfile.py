@@ -7,13 +7,18 @@ builds them; :func:`load_model` does both. Every value remembers the file it cam
 so an error in an included file names that file.
 
     include = ["materials.toml"]   # relative to this file; deep-merged, this file wins
+    plugins = ["my_plugins/", "light.py"]   # one-file plugins, relative to this file
     [model]      name, plane = "strain" | "stress", width (mm), stimulus_zz
     [geometry]   length (mm), layers = [{ name, thickness (mm), material }, ...] bottom up
     [geometry.base]   optional block under the left end: name, length, thickness, material,
                       intervals (through it), intervals_x (along it, of the strip's nx − 1)
+                 mirror_y (mm): optional, adds the part's mirror image across y = mirror_y
+                 (a second body: two gripper fingers; node and element sets hold both)
     [mesh]       nodes = [nx, ny], element = "quad9" | "quad4" | "tri3";
                  3D: nodes = [nx, ny, nz], element = "hex27" | "hex8", [model] width = z extent
     [materials.NAME]  model = a registered material kind, then that kind's fields
+    [[subregions]]    material = NAME, elements = set name | { box = ... } | { fraction = ... }
+                      (elements by centroid; after the layers, later entries win)
     [[constraints]]   kind = "fix" (axes) | "prescribe" (axis, value + ramp or table)
                       | "tie" (with, axes); nodes = set name | { box = [[x0, y0], [x1, y1]] }
     [[loads]]         kind = "gravity" (g, mm/s²) | "force" (nodes, force, N per node)
@@ -33,12 +38,13 @@ from pathlib import Path
 import numpy as np
 
 from .config import _MISSING, Table, load_toml
-from .errors import UserError
+from .errors import SolverError, UserError
 from .fe import linsolve
+from .fe.bodies import mirrored_pair
 from .fe.constraints import History, axis_index
 from .fe.mesh import Base, Mesh, strip_mesh
 from .fe.model import Model, SolverOptions
-from .plugins import Plugins, plugin_manager
+from .plugins import Plugins, plugin_manager, plugin_paths_of
 
 ELEMENTS = ("quad9", "quad4", "tri3", "hex27", "hex8")
 ELEMENTS_3D = ("hex27", "hex8")
@@ -172,6 +178,9 @@ def build_model(data: dict, source: str | Path, plugins: Plugins | None = None) 
     plugins = plugins or plugin_manager()
     origins = getattr(data, "origins", None) or {(): (str(source), None)}
     root = _SourcedTable(data, origins)
+    if "plugins" in root.data:          # the model's own one-file plugins, beside it
+        base_dir = Path(root.origin("plugins")[0]).parent
+        plugins = plugins.with_paths(plugin_paths_of(root, base_dir))
 
     head = root.table("model", {})
     name = head.string("name", source.stem)
@@ -185,6 +194,7 @@ def build_model(data: dict, source: str | Path, plugins: Plugins | None = None) 
     length = geo.number("length", positive=True)
     layers = _layers(geo, materials)
     base, base_material = _base(geo, materials, [n for n, _, _ in layers])
+    mirror_y = geo.number("mirror_y", None)
     geo.finish()
 
     mt = root.table("mesh")
@@ -198,12 +208,17 @@ def build_model(data: dict, source: str | Path, plugins: Plugins | None = None) 
         mesh = strip_mesh(length, [(n, t) for n, t, _ in layers], nodes=nodes, base=base,
                           element=element,
                           width=model_kw["width"] if element in ELEMENTS_3D else None)
+    if mirror_y is not None:
+        with _field(geo, "mirror_y"):
+            mesh = mirrored_pair(mesh, mirror_y)
     model = Model(mesh, **model_kw)
     for layer, _, material in layers:
         model.set_subregion(layer, material)
     if base is not None:
         model.set_subregion(base.name, base_material)
 
+    for rt in root.tables("subregions", []):
+        _subregion(rt, model, materials)
     for ct in root.tables("constraints", []):
         _constraint(ct, model)
     for lt in root.tables("loads", []):
@@ -225,7 +240,14 @@ def _materials(table: Table, plugins: Plugins) -> dict:
             cls = plugins.materials.get(kind)
         base_dir = Path(mt.origin(mt.path("model"))[0]).parent
         with _field(mt):
-            built[name] = cls.from_table(name, mt, base_dir)
+            try:
+                built[name] = cls.from_table(name, mt, base_dir)
+            except (UserError, SolverError):
+                raise
+            except Exception as exc:    # a material plugin's bug: name it, do not crash
+                raise mt.error(None, f"material kind {kind!r} "
+                               f"({plugins.materials.sources[kind]}) failed: "
+                               f"{type(exc).__name__}: {exc}") from exc
         mt.finish()
     table.finish()
     return built
@@ -279,14 +301,27 @@ def _node_counts(mt: Table) -> tuple[int, ...]:
     return tuple(nodes)
 
 
-def _node_selection(table: Table, key: str, mesh: Mesh) -> np.ndarray:
+def _subregion(rt: Table, model: Model, materials: dict) -> None:
+    """``[[subregions]]``: a material for the elements a set or box selects (per-segment
+    materials of a material-distribution design)."""
+    name = rt.string("material")
+    if name not in materials:
+        raise rt.error("material", f"unknown material {name!r}; defined in [materials]: "
+                       + ", ".join(sorted(materials)))
+    elements = _node_selection(rt, "elements", model.mesh, elements=True)
+    rt.finish()
+    model.set_subregion(elements, materials[name])
+
+
+def _node_selection(table: Table, key: str, mesh: Mesh, elements: bool = False) -> np.ndarray:
     """A node-set name, ``{ box = [[x0, y0], [x1, y1]] }`` (closed box, mm), or
     ``{ fraction = [[0, 0], [0.4, 0]] }`` — a box in fractions of the part's extent, which
-    keeps selecting the same nodes when a design changes the length."""
+    keeps selecting the same nodes when a design changes the length. ``elements``: the
+    same for elements (a set name, or the elements whose centroid is in the box)."""
     value = table.raw(key)
     if isinstance(value, str):
         with _field(table, key):
-            return mesh.node_set(value)
+            return mesh.element_set(value) if elements else mesh.node_set(value)
     if not isinstance(value, dict):
         raise table.error(key, f"must be a node-set name, {{ box = [[x0, y0], [x1, y1]] }} "
                           f"or {{ fraction = [[0, 0], [0.4, 0]] }}, got {value!r}")
@@ -307,9 +342,9 @@ def _node_selection(table: Table, key: str, mesh: Mesh) -> np.ndarray:
     if kind == "fraction":
         origin, extent = mesh.X.min(axis=0), np.ptp(mesh.X, axis=0)
         lo, hi = origin + lo * extent, origin + hi * extent
-    nodes = mesh.nodes_in_box(lo, hi)
+    nodes = mesh.elements_in_box(lo, hi) if elements else mesh.nodes_in_box(lo, hi)
     if nodes.size == 0:
-        raise bt.error(kind, f"selects no nodes: {box!r}")
+        raise bt.error(kind, f"selects no {'elements' if elements else 'nodes'}: {box!r}")
     return nodes
 
 

@@ -28,13 +28,12 @@ changed in both the calibration and the design model.
 
 From the command line (the file format is :func:`load_uncertainty`'s)::
 
-    python -m fourdp.uncertainty studies/gripper_uncertainty.toml [--json] [--method linear]
+    studyctl uncertainty studies/gripper_uncertainty.toml [--json] [--method linear]
+    python -m fourdp.uncertainty studies/gripper_uncertainty.toml     # the same
 """
 
 from __future__ import annotations
 
-import argparse
-import json
 import math
 import sys
 import time
@@ -435,38 +434,15 @@ def format_report(res: UncertaintyResult) -> str:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(
-        prog="python -m fourdp.uncertainty",
-        description="Propagate calibration scatter to a designed part's metric.")
-    parser.add_argument("file", help="uncertainty TOML file ([uncertainty] table)")
-    parser.add_argument("--json", action="store_true", help="print one JSON object")
-    parser.add_argument("--method", choices=METHODS, help="override the file's method")
-    parser.add_argument("--samples", type=int, help="override the Monte Carlo sample count")
-    parser.add_argument("--debug", action="store_true", help="show tracebacks")
-    args = parser.parse_args(argv)
+    """``python -m fourdp.uncertainty FILE ...`` is ``studyctl uncertainty FILE ...``."""
+    from .cli import studyctl
+    args = list(sys.argv[1:] if argv is None else argv)
+    debug = [a for a in args if a == "--debug"]          # a group option of studyctl
     try:
-        spec = load_uncertainty(args.file)
-        if args.method:
-            spec.method = args.method
-        if args.samples:
-            if args.samples < 2:
-                raise UserError("--samples must be >= 2")
-            spec.samples = args.samples
-        res = propagate(spec, progress=lambda m: print(m, file=sys.stderr, flush=True))
-    except UserError as exc:
-        if args.debug:
-            raise
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    except SolverError as exc:
-        if args.debug:
-            raise
-        print(f"solver error: {exc}", file=sys.stderr)
-        return 3
-    if args.json:
-        print(json.dumps(res.summary()))
-    else:
-        print(format_report(res))
+        studyctl.main(debug + ["uncertainty"] + [a for a in args if a != "--debug"],
+                      prog_name="python -m fourdp.uncertainty")
+    except SystemExit as exc:
+        return int(exc.code or 0)
     return 0
 
 

@@ -72,7 +72,7 @@ def target(workdir, plugins):
     """The chord the coarse model predicts at L* (and at the bounds, to check the bracket)."""
     spec = design(workdir, plugins, "probe", 0.0)
     simulate = design_simulator(spec, plugins)
-    values = {x: simulate([x])[0] for x in (20.0, L_STAR, 40.0)}
+    values = {x: simulate([x]).metrics[0] for x in (20.0, L_STAR, 40.0)}
     assert values[20.0] < values[L_STAR] < values[40.0]      # monotonic here: a bracket
     return values[L_STAR]
 

@@ -281,18 +281,67 @@ def test_scatter_add_matches_np_add_at_and_skips_minus_one(rng, shape):
     index = rng.integers(-1, n_out, values.size).astype(np.int64)
     index[:2] = -1                                 # make sure some are skipped
     index[2:4] = 3                                 # and some collide
-    out = np.full(n_out, 123.0)                    # stale contents must not survive
+    start = rng.standard_normal(n_out)             # it accumulates onto what is there
+    out = start.copy()
     kernels.scatter_add(values, index, out)
-    ref = np.zeros(n_out)
+    ref = start.copy()
     keep = index >= 0
     np.add.at(ref, index[keep], values.ravel()[keep])
     np.testing.assert_allclose(out, ref, rtol=1e-14, atol=1e-14)
 
 
-def test_scatter_add_all_skipped_gives_zero():
+def test_scatter_add_all_skipped_leaves_out_unchanged():
     out = np.ones(3)
     kernels.scatter_add(np.arange(4.0), np.full(4, -1, np.int64), out)
-    np.testing.assert_array_equal(out, 0.0)
+    np.testing.assert_array_equal(out, 1.0)
+
+
+# --- csc_pattern, csc_positions -------------------------------------------------------------
+
+def naive_pattern(edofs, n, extra_rows, extra_cols):
+    """Every (row, col) pair as a column-major key, made unique and sorted by np.unique."""
+    m = edofs.shape[1]
+    rows = np.concatenate([np.repeat(edofs, m, axis=1).ravel(), extra_rows])
+    cols = np.concatenate([np.tile(edofs, (1, m)).ravel(), extra_cols])
+    keep = (rows >= 0) & (cols >= 0)
+    keys, inverse = np.unique(cols[keep] * n + rows[keep], return_inverse=True)
+    indptr = np.searchsorted(keys // n, np.arange(n + 1))
+    index = np.full(rows.size, -1)
+    index[keep] = inverse
+    n_el = edofs.size * m
+    return indptr, keys % n, index[:n_el], index[n_el:]
+
+
+@pytest.mark.parametrize("nel,m,n", [(1, 3, 4), (6, 4, 15), (9, 6, 30)])
+def test_csc_pattern_matches_unique_keys(rng, nel, m, n):
+    """Random element dofs with eliminated ones (−1), repeated elements and extra pairs
+    (a constraint border); also a dof no element touches."""
+    edofs = np.stack([rng.choice(n - 1, m, replace=False) for _ in range(nel)])
+    edofs[rng.random(edofs.shape) < 0.2] = -1
+    edofs[-1] = edofs[0]                                     # a repeated element
+    extra_rows = rng.integers(0, n, 5)
+    extra_cols = rng.integers(0, n, 5)
+    extra_cols[0] = n - 1                                    # the untouched dof's column
+    element_index = np.empty(edofs.size * m, np.int64)
+    extra_index = np.empty(5, np.int64)
+    indptr, indices = kernels.csc_pattern(edofs, n, extra_rows, extra_cols, element_index,
+                                          extra_index)
+    ref = naive_pattern(edofs, n, extra_rows, extra_cols)
+    np.testing.assert_array_equal(indptr, ref[0])
+    np.testing.assert_array_equal(indices, ref[1])
+    np.testing.assert_array_equal(element_index, ref[2])
+    np.testing.assert_array_equal(extra_index, ref[3])
+
+
+def test_csc_positions_finds_every_entry_and_rejects_others(rng):
+    n = 6
+    dense = rng.random((n, n)) < 0.4
+    cols, rows = np.nonzero(dense.T)                          # column-major: CSC order
+    indptr = np.searchsorted(cols, np.arange(n + 1))
+    pos = kernels.csc_positions(rows, cols, indptr, rows)
+    np.testing.assert_array_equal(pos, np.arange(rows.size))
+    absent_c, absent_r = np.nonzero(~dense.T)
+    assert np.all(kernels.csc_positions(absent_r, absent_c, indptr, rows) == -1)
 
 
 # --- constitutive: Kelvin–Voigt SVK and Lamé ----------------------------------------------

@@ -10,6 +10,8 @@ block) — the three kinds of system a Newton iteration hands over.
 
 from __future__ import annotations
 
+from pathlib import Path
+
 import numpy as np
 import pytest
 import scipy.linalg as sl
@@ -226,3 +228,55 @@ def test_integrator_result_does_not_depend_on_the_strategy(tmp_path, name):
     st = res.stats
     assert 0 < st["time_linear_solve_s"] < st["wall_time_s"]
     assert 0 < st["time_assembly_s"] < st["wall_time_s"]
+
+
+@pytest.mark.parametrize("name", PARAMS)
+def test_factorize_once_solve_many(systems, name):
+    """One factorisation serves several right-hand sides (modified Newton); a PARDISO
+    factorisation replaced by a newer one refuses to solve rather than answer wrongly."""
+    J, _ = systems["spd"]
+    solver = linsolve.make(name, J.shape[0], 2)
+    solve = solver.factorize(J)
+    rng = np.random.default_rng(5)
+    for _ in range(3):
+        b = rng.standard_normal(J.shape[0])
+        np.testing.assert_allclose(J @ solve(b), b, atol=1e-9 * np.abs(b).max())
+    assert solver.stats["factorizations"] == 1
+    if name == "pardiso":
+        solver.factorize(J)
+        with pytest.raises(RuntimeError, match="replaced"):
+            solve(b)
+
+
+def test_reuse_follows_the_table():
+    """``make`` switches on factorisation reuse from the REUSE sizes on."""
+    for dim, n in linsolve.REUSE.items():
+        assert linsolve.make("superlu", n, dim).reuse
+        assert not linsolve.make("superlu", n - 1, dim).reuse
+    assert not linsolve.make("superlu", 10**6, 2).reuse      # never in 2D
+
+
+def _gripper_3d(nodes):
+    from fourdp.design import paths
+    from fourdp.modelfile import build_model, read_model_data
+    path = Path(__file__).resolve().parents[2] / "studies" / "gripper3d_model.toml"
+    return build_model(paths.with_values(read_model_data(path), {"mesh.nodes": nodes},
+                                         numbers_only=False), path)
+
+
+def test_modified_newton_gives_the_full_newton_shape(monkeypatch):
+    """The 3D gripper finger (0–90 s, hex27, 13 × 11 × 5 nodes) with the factorisation
+    kept over Newton iterations and steps against full Newton: the same final shape to
+    1e-6 mm (the Newton tolerance is ~1e-5 of the 10 mm deflection), the same steps, far
+    fewer factorisations."""
+    spec = _gripper_3d([13, 11, 5])
+    opts = fourdp.SolverOptions(linear_solver="superlu")
+    monkeypatch.setattr(linsolve, "REUSE", {})
+    full = spec.model.simulate(spec.times, opts)
+    monkeypatch.setattr(linsolve, "REUSE", {3: 0})
+    modified = spec.model.simulate(spec.times, opts)
+    assert np.abs(modified.final - full.final).max() < 1e-6
+    assert modified.stats["steps"] == full.stats["steps"]
+    assert full.stats["factorizations"] == full.stats["newton_iterations"]
+    assert modified.stats["factorizations"] < 0.7 * full.stats["factorizations"]
+    assert np.ptp(full.final - spec.model.mesh.X, axis=0).max() > 1.0     # it did bend

@@ -29,7 +29,7 @@ from fourdp.fe import kernels
 from fourdp.fe.assembly import Pattern
 from fourdp_plugins.hydrogel import Hydrogel
 from fourdp_plugins.metrics import (BendingAngle, BendingAngleArc, ChordFixed, ChordLength,
-                                    Displacement, MaxDisplacement, ShapeDistance)
+                                    Displacement, MaxDisplacement, ShapeDistance, fixed_anchor)
 
 from ._helpers import (E_GEL, E_TPU, NU_GEL, NU_TPU, RampStrain, fit_curvature,
                        plane_strain_modulus, rigid_fit, rotation, static_final,
@@ -370,14 +370,16 @@ def test_metrics_3d_equal_2d_clamped():
     print("3D metrics (clamped): " + ", ".join(f"{k} {v:.4f}" for k, v in vals.items()))
 
 
-@pytest.mark.xfail(strict=True, reason="metrics.fixed_anchor picks one node of the fixed "
-                   "part's right edge (at z = 0) while the tip is the mean of an edge "
-                   "(mid-width): in 3D l_c picks up the half-width in z (plugins/metrics.py)")
 def test_chord_fixed_3d_equals_2d_clamped():
-    """chord_fixed on the clamped 3D strip (u_z = 0) equals the 2D plane-strain l_c."""
+    """chord_fixed on the clamped 3D strip (u_z = 0) equals the 2D plane-strain l_c: the
+    default anchor is the mean of the fixed part's end edge along z, as the tip is the
+    mean of the right_bottom edge, so l_c has no z-component."""
     models = _clamped_pair()
     results = _run_pair(models)
     _check_metric(ChordFixed(), models, results, 1e-6, 1.0)
+    anchor = fixed_anchor(models[1])
+    X = models[1].mesh.X
+    assert anchor.size == np.unique(X[:, 2]).size       # one node per z-layer: an edge
 
 
 def test_chord_length_3d_equals_2d_free():

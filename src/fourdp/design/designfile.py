@@ -13,6 +13,19 @@
     path = "geometry.length"            # or paths = [...]: one value set in several fields
     bounds = [50.0, 100.0]
     initial = 70.0                      # optional (nelder_mead starts there)
+    scale = 1.0                         # optional: the fields get scale × the variable
+
+Several metrics at once replace ``metric``/``target``/``tolerance`` by objectives,
+J = Σ ((D_i − T_i)/scale_i)², and ``slsqp`` honours metric constraints::
+
+    [[design.objectives]]
+    metric = "chord_fixed"              # or a table with name and options
+    target = 20.0
+    scale = 1.0                         # what one unit of misfit weighs (metric's unit)
+    tolerance = 0.01
+    [[design.constraints]]
+    metric = "displacement"
+    upper = 30.0                        # and/or lower
 """
 
 from __future__ import annotations
@@ -26,11 +39,22 @@ from ..modelfile import ModelData, read_model_data
 from ..plugins import Plugins, plugin_manager
 from . import paths
 from .optimizer import Optimizer
-from .problem import Variable
+from .problem import Constraint, Variable
 
 #: the unit of a model field, by its last path component (for tables and records)
 FIELD_UNITS = {"length": "mm", "thickness": "mm", "width": "mm", "E": "MPa", "viscosity": "MPa s",
           "density": "t/mm3", "tau": "s"}
+
+
+@dataclass(frozen=True)
+class Objective:
+    """One term ((D − target)/scale)² of J."""
+
+    name: str
+    metric: object
+    target: float
+    scale: float
+    tolerance: float
 
 
 @dataclass
@@ -50,6 +74,14 @@ class DesignSpec:
     optimizer_name: str
     text: str = ""
     overrides: dict = field(default_factory=dict)
+    objectives: list[Objective] = field(default_factory=list)
+    constraints: list = field(default_factory=list)      # problem.Constraint
+    constraint_metrics: list = field(default_factory=list)
+
+    @property
+    def metrics(self) -> list:
+        """Every metric one simulation measures: the objectives', then the constraints'."""
+        return [o.metric for o in self.objectives] + list(self.constraint_metrics)
 
 
 def load_design(path: str | Path, plugins: Plugins | None = None) -> DesignSpec:
@@ -74,17 +106,39 @@ def design_from_table(dt: Table, path: Path, plugins: Plugins, top: Table | None
     for key in list(st.keys()):
         # an unquoted dotted key (mesh.nodes = ...) arrives as a nested table: flatten it
         # into paths, so it sets one field instead of replacing the whole model table
-        for path, value in _flatten(key, st.raw(key)):
+        for field_path, value in _flatten(key, st.raw(key)):
             try:
-                paths.get(model_data, path)
+                paths.get(model_data, field_path)
             except UserError as exc:
                 raise st.error(key, exc.message) from None
-            overrides[path] = value
+            overrides[field_path] = value
     if overrides:
         model_data = paths.with_values(model_data, overrides, numbers_only=False)
-    metric_name, metric = _plugin_choice(dt, "metric", plugins.metrics)
-    target = dt.number("target")
-    tolerance = dt.number("tolerance", 1e-3, positive=True)
+    if "objectives" in dt:
+        for key in ("metric", "target", "tolerance"):
+            if key in dt:
+                raise dt.error(key, "give either metric/target/tolerance or "
+                               "[[design.objectives]], not both")
+        objectives = [_objective(ot, plugins) for ot in dt.tables("objectives")]
+        if not objectives:
+            raise dt.error("objectives", "needs at least one [[design.objectives]]")
+    else:
+        metric_name, metric = _plugin_choice(dt, "metric", plugins.metrics)
+        objectives = [Objective(metric_name, metric, dt.number("target"), 1.0,
+                                dt.number("tolerance", 1e-3, positive=True))]
+    constraints, constraint_metrics = [], []
+    for ct in dt.tables("constraints", []):
+        cname, cmetric = _plugin_choice(ct, "metric", plugins.metrics)
+        lower, upper = ct.number("lower", None), ct.number("upper", None)
+        if lower is None and upper is None:
+            raise ct.error(None, "needs lower = ... and/or upper = ...")
+        if lower is not None and upper is not None and not lower < upper:
+            raise ct.error("upper", f"must be above lower = {lower:g}, got {upper:g}")
+        ct.finish()
+        constraints.append(Constraint(cname, len(constraints), lower, upper))
+        constraint_metrics.append(cmetric)
+    metric_name, metric = objectives[0].name, objectives[0].metric
+    target, tolerance = objectives[0].target, objectives[0].tolerance
     opt_name, optimizer = _plugin_choice(dt, "optimizer", plugins.optimizers,
                                          default="bounded_scalar")
     variables = []
@@ -96,13 +150,26 @@ def design_from_table(dt: Table, path: Path, plugins: Plugins, top: Table | None
     if limit is not None and len(variables) > limit:
         raise dt.error("optimizer", f"{opt_name!r} handles {limit} variable(s), the design has "
                        f"{len(variables)}; use nelder_mead")
+    if constraints and not type(optimizer).constraints:
+        raise dt.error("constraints", f"{opt_name!r} handles bounds only; use slsqp for "
+                       "metric constraints")
     dt.finish()
     if top is not None:
         top.finish()
     return DesignSpec(name=name, source=path, model_source=model_file, model_data=model_data,
                       variables=variables, metric=metric, metric_name=metric_name,
                       target=target, tolerance=tolerance, optimizer=optimizer,
-                      optimizer_name=opt_name, text=dt.text or "", overrides=overrides)
+                      optimizer_name=opt_name, text=dt.text or "", overrides=overrides,
+                      objectives=objectives, constraints=constraints,
+                      constraint_metrics=constraint_metrics)
+
+
+def _objective(ot: Table, plugins: Plugins) -> Objective:
+    name, metric = _plugin_choice(ot, "metric", plugins.metrics)
+    obj = Objective(name, metric, ot.number("target"), ot.number("scale", 1.0, positive=True),
+                    ot.number("tolerance", 1e-3, positive=True))
+    ot.finish()
+    return obj
 
 
 def _flatten(prefix: str, value) -> list[tuple[str, object]]:
@@ -160,6 +227,10 @@ def _variable(vt: Table, model_data: dict) -> Variable:
     initial = vt.number("initial", None)
     if initial is not None and not bounds[0] <= initial <= bounds[1]:
         raise vt.error("initial", f"{initial:g} lies outside the bounds {bounds}")
+    scale = vt.number("scale", 1.0)
+    if scale == 0.0:
+        raise vt.error("scale", "must not be 0 (the fields get scale × the variable)")
     vt.finish()
-    return Variable(names[0], bounds[0], bounds[1], initial,
-                    unit=FIELD_UNITS.get(paths.parse(names[0])[-1], ""), also=tuple(names[1:]))
+    unit = FIELD_UNITS.get(paths.parse(names[0])[-1], "") if scale == 1.0 else ""
+    return Variable(names[0], bounds[0], bounds[1], initial, unit=unit, also=tuple(names[1:]),
+                    scale=scale)

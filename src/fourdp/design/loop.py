@@ -16,11 +16,12 @@ from pathlib import Path
 import h5py
 import numpy as np
 
-from ..errors import SolverError
+from ..errors import SolverError, UserError
 from ..modelfile import build_model
 from ..plugins import Plugins, plugin_manager
 from . import paths, record
-from .problem import DesignProblem, Evaluation
+from .problem import DesignProblem, Evaluation, Simulated, variable_names
+from .sensitivity import metric_sensitivity, residual_sensitivity, simulate_with_sensitivities
 
 
 @dataclass
@@ -48,31 +49,82 @@ class DesignOutcome:
                 "wall_time_s": self.wall_time_s}
 
 
-def design_simulator(spec, plugins: Plugins):
-    """x → (metric, signed metric, final positions, stats): one forward run. The model of
-    the last run is ``simulate.last_model``; ``simulate.model_at(x)`` builds one without
-    running it."""
-    def model_at(x):
-        data = paths.with_values(spec.model_data, {p: xi for v, xi in zip(spec.variables, x)
-                                                   for p in v.paths})
-        return build_model(data, spec.model_source, plugins)
+class DesignSimulator:
+    """x → :class:`Simulated`: one forward run and every metric of the design (with
+    d(metrics)/dx by the direct method when ``gradient``). Picklable — plain data plus
+    the plugin directories — so a process or Dask worker can run a population's points;
+    the model and Result of the last run here are ``last_model``/``last_result``."""
 
-    def simulate(x):
-        ms = model_at(x)
+    def __init__(self, spec, plugins: Plugins):
+        self.spec = spec
+        self.plugin_dirs = tuple(getattr(plugins, "paths", ()) or ())
+        self._plugins = plugins
+        self.last_model = self.last_result = self.last_x = None
+
+    def __getstate__(self):
+        return {"spec": self.spec, "plugin_dirs": self.plugin_dirs}
+
+    def __setstate__(self, state):
+        from ..study.case import worker_plugins
+        self.__dict__.update(state)
+        self._plugins = worker_plugins(self.plugin_dirs)
+        self.last_model = self.last_result = self.last_x = None
+
+    def model_at(self, x):
+        """The model at design point x, built but not run."""
+        spec = self.spec
+        values = {p: v.scale * xi for v, xi in zip(spec.variables, x) for p in v.paths}
+        return build_model(paths.with_values(spec.model_data, values), spec.model_source,
+                           self._plugins)
+
+    def __call__(self, x, gradient: bool = False) -> Simulated:
+        spec = self.spec
+        x = np.atleast_1d(np.asarray(x, float))
+        ms = self.model_at(x)
         try:
-            result = ms.model.simulate(ms.times, ms.options)
+            if gradient:
+                sens = simulate_with_sensitivities(
+                    lambda z: self.model_at(z).model, x, ms.times, ms.options,
+                    typical=[v.upper - v.lower for v in spec.variables], model=ms.model)
+                result = sens.result
+            else:
+                result = ms.model.simulate(ms.times, ms.options)
         except SolverError as exc:       # say at which design point the solver gave up
             point = ", ".join(f"{v.name} = {xi:.6g}" for v, xi in zip(spec.variables, x))
             raise SolverError(f"at {point}: {exc}", time=exc.time) from exc
-        metric = spec.metric.evaluate(result.positions, ms.model)[-1]
+        except UserError as exc:         # e.g. a gradient optimiser on the paper integrator
+            if exc.file or not gradient:
+                raise
+            raise UserError(f"optimizer {spec.optimizer_name!r} needs sensitivities: "
+                            f"{exc.message}", file=str(spec.source), field="optimizer") from None
+        metrics = np.array([m.evaluate(result.positions, ms.model)[-1] for m in spec.metrics])
         signed = spec.metric.evaluate_signed(result.positions, ms.model)[-1]
-        simulate.last_model = ms.model
-        simulate.last_result = result
-        return metric, signed, result.final, result.stats
-    simulate.last_model = None
-    simulate.last_result = None
-    simulate.model_at = model_at
-    return simulate
+        jac = res = rjac = None
+        if gradient:
+            jac = np.array([metric_sensitivity(m, sens) for m in spec.metrics])
+            res, rjac = _residuals(spec.objectives, metrics, jac, sens, result, ms.model)
+        self.last_model, self.last_result, self.last_x = ms.model, result, x.copy()
+        return Simulated(metrics, float(signed), result.final, result.stats, jac,
+                         ms.model.mesh.X, res, rjac)
+
+
+def _residuals(objectives, metrics, jac, sens, result, model):
+    """The objectives as residuals r with Σ r² = J, and dr/dx: a metric with its own
+    residuals (norm = metric) contributes them when its target is 0, else (D − T)/s."""
+    res, rjac = [], []
+    for i, o in enumerate(objectives):
+        dr = residual_sensitivity(o.metric, sens) if o.target == 0.0 else None
+        if dr is None:
+            res.append([(metrics[i] - o.target) / o.scale])
+            rjac.append(jac[i:i + 1] / o.scale)
+        else:
+            res.append(o.metric.residuals(result.positions, model) / o.scale)
+            rjac.append(dr / o.scale)
+    return np.concatenate(res), np.vstack(rjac)
+
+
+def design_simulator(spec, plugins: Plugins) -> DesignSimulator:
+    return DesignSimulator(spec, plugins)
 
 
 def run_design(spec, plugins: Plugins | None = None, record_path: str | Path | None = None,
@@ -86,9 +138,15 @@ def run_design(spec, plugins: Plugins | None = None, record_path: str | Path | N
     h5 = h5py.File(record_path, "w") if record_path is not None else None
     log = None
 
+    def last_run(ev: Evaluation) -> bool:
+        """Whether the simulator's last run here is this evaluation's (a population's
+        points ran elsewhere)."""
+        return not ev.replayed and simulate.last_x is not None and \
+            np.array_equal(simulate.last_x, ev.x)
+
     def after(ev: Evaluation):
         nonlocal log
-        model = None if ev.replayed else simulate.last_model
+        model = simulate.last_model if last_run(ev) else None
         if ev.as_printed is None:
             model = model if model is not None else simulate.model_at(ev.x).model
             ev.as_printed = model.mesh.X
@@ -101,13 +159,16 @@ def run_design(spec, plugins: Plugins | None = None, record_path: str | Path | N
                                           model.mesh.dim)
             log.append(ev, ev.as_printed)
         if on_evaluation is not None:
-            ev.result = None if ev.replayed else simulate.last_result
+            ev.result = simulate.last_result if last_run(ev) else None
             try:
                 on_evaluation(ev)
             finally:
                 ev.result = None            # the history keeps final shapes only
 
-    problem = DesignProblem(spec.variables, spec.target, simulate, on_evaluation=after)
+    problem = DesignProblem(spec.variables, spec.target, simulate, on_evaluation=after,
+                            targets=[o.target for o in spec.objectives] or None,
+                            scales=[o.scale for o in spec.objectives] or None,
+                            constraints=list(spec.constraints))
     if seed:
         problem.seed(seed)
     try:
@@ -115,15 +176,25 @@ def run_design(spec, plugins: Plugins | None = None, record_path: str | Path | N
         best = problem.evaluate(out.x)           # cached: the optimiser's answer
         if problem.best().objective < best.objective:
             best = problem.best()
-        reached = abs(best.metric - spec.target) <= spec.tolerance
+        tolerances = [o.tolerance for o in spec.objectives] or [spec.tolerance]
+        reached = problem.reached(best, tolerances)
         message = out.message
         if not reached:
-            bounds = ", ".join(f"{v.path} in [{v.lower:g}, {v.upper:g}]" for v in spec.variables)
-            message = (f"target {spec.metric_name} = {spec.target:g} "
-                       f"{type(spec.metric).unit} is out of reach for {bounds}: the closest "
-                       f"design is " + ", ".join(f"{v.name} = {xi:.6g}" for v, xi in
-                                                   zip(spec.variables, best.x))
-                       + f" with {spec.metric_name} = {best.metric:.6g}")
+            names = variable_names(spec.variables)
+            closest = ", ".join(f"{n} = {xi:.6g}" for n, xi in zip(names, best.x))
+            if len(spec.objectives) > 1 or spec.constraints or not out.converged:
+                metrics = best.metrics if best.metrics is not None else [best.metric]
+                got = ", ".join(f"{o.name} = {m:.6g} (target {o.target:g})"
+                                for o, m in zip(spec.objectives, metrics))
+                why = "" if out.converged else f" ({spec.optimizer_name} stopped: {out.message})"
+                message = (f"targets not reached within their tolerances{why}: the closest "
+                           f"design is {closest} with {got}")
+            else:
+                bounds = ", ".join(f"{v.path} in [{v.lower:g}, {v.upper:g}]"
+                                   for v in spec.variables)
+                message = (f"target {spec.metric_name} = {spec.target:g} "
+                           f"{type(spec.metric).unit} is out of reach for {bounds}: the closest "
+                           f"design is {closest} with {spec.metric_name} = {best.metric:.6g}")
         outcome = DesignOutcome(best.x, best.metric, spec.target, problem.simulations,
                                 out.converged, reached, message,
                                 time.perf_counter() - t0, best, problem)

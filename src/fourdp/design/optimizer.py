@@ -29,9 +29,13 @@ class Optimizer:
     name: ClassVar[str] = ""
     description: ClassVar[str] = ""
     max_variables: ClassVar[int | None] = None
+    #: whether the method honours metric constraints ([[design.constraints]])
+    constraints: ClassVar[bool] = False
     #: option name → default; the type of the default is the type the file must give
-    #: (a positive float, an integer ≥ 1, or a boolean)
+    #: (a positive float, an integer ≥ 1 — ≥ 0 if the default is 0, "automatic" —, a
+    #: boolean, or one of ``choices[name]``)
     defaults: ClassVar[dict] = {}
+    choices: ClassVar[dict] = {}
 
     def __init__(self, **options):
         unknown = set(options) - set(self.defaults)
@@ -51,8 +55,11 @@ class Optimizer:
         for key, default in cls.defaults.items():
             if isinstance(default, bool):
                 options[key] = table.boolean(key, default)
+            elif isinstance(default, str):
+                options[key] = table.string(key, default, choices=cls.choices.get(key))
             elif isinstance(default, int):
-                options[key] = table.integer(key, default, minimum=1)
+                # a default of 0 means "automatic" (population size, one worker per core)
+                options[key] = table.integer(key, default, minimum=0 if default == 0 else 1)
             else:
                 options[key] = table.number(key, default, positive=True)
         table.finish(allowed_extra=("name",))

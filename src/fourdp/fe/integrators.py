@@ -6,8 +6,10 @@ Two integrators see the same model:
     Variable-step BDF2 (BDF1 on the first step) with Newton on the consistent tangent and
     a sparse LU of the bordered system [[K, A], [Aᵀ, 0]]. Quasi-static (viscosity only,
     the part follows its stimulus) or dynamic (``inertia``: the same difference formula
-    applied to velocity). Steps adapt to a local-error estimate (the distance between the
-    converged solution and its polynomial predictor) and are cut back when Newton fails.
+    applied to velocity). Large 3D systems keep a factorisation over iterations and steps
+    while it still contracts (modified Newton, :data:`fourdp.fe.linsolve.REUSE`). Steps
+    adapt to a local-error estimate (the distance between the converged solution and its
+    polynomial predictor) and are cut back when Newton fails.
     Output times are interpolated with the step's quadratic, so they never limit the step.
 ``paper``
     The paper's eq. 10: lumped mass, Lagrange multipliers with Baumgarte stabilisation
@@ -20,6 +22,7 @@ Two integrators see the same model:
 from __future__ import annotations
 
 import time as _time
+from dataclasses import dataclass
 
 import numpy as np
 import scipy.sparse as sp
@@ -32,12 +35,19 @@ from . import linsolve
 from .assembly import Pattern
 
 
-def integrate(model, times: np.ndarray, options, progress=None) -> Result:
+def integrate(model, times: np.ndarray, options, progress=None, observer=None,
+              schedule=None) -> Result:
+    """Run the model. Implicit only: ``observer(step)`` is called after every accepted step
+    (see :class:`Step`; a sensitivity pass rides along this way), and ``schedule`` — the
+    end times of the steps, e.g. an earlier run's — replaces the adaptive step choice."""
     if times.ndim != 1 or times.size < 1 or np.any(np.diff(times) <= 0):
         raise UserError("output times must be a non-empty, increasing list")
     model.check()
     if options.integrator == "implicit":
-        return _implicit(model, times, options, progress)
+        return _implicit(model, times, options, progress, observer, schedule)
+    if observer is not None or schedule is not None:
+        raise UserError(f"step observers and step schedules need integrator = \"implicit\", "
+                        f"not {options.integrator!r}")
     if options.integrator == "paper":
         return _paper(model, times, options, progress)
     raise UserError(f"unknown integrator {options.integrator!r}; allowed: implicit, paper")
@@ -54,12 +64,37 @@ def _result(model, times, U, stats, options, reactions=None) -> Result:
 
 # --- implicit ---------------------------------------------------------------------------
 
-def _bdf(order: int, dt: float, dt_prev: float) -> tuple[float, float, float]:
+def bdf_coefficients(order: int, dt: float, dt_prev: float) -> tuple[float, float, float]:
     """Variable-step BDF coefficients: ẏ_{n+1} ≈ a0 y_{n+1} + a1 y_n + a2 y_{n−1}."""
     if order == 1:
         return 1.0 / dt, -1.0 / dt, 0.0
     w = dt / dt_prev
     return (1 + 2 * w) / ((1 + w) * dt), -(1 + w) / dt, w * w / ((1 + w) * dt)
+
+
+#: modified Newton (``linsolve`` strategies with ``reuse``): a new tangent is factorised
+#: once the updates shrink by less than this factor per iteration, …
+THETA_REFRESH = 0.3
+#: … or once F (at any quadrature point) or the effective Lamé constants (the viscous
+#: factor 1 + τα₀ follows the step) have moved this far from where it was taken. Chosen
+#: on the 3D gripper (bench/scaling.py): a tangent one step old does not contract
+#: (ΔF ~ 0.1; ν = 0.45 makes λ/μ = 9), one at ΔF ~ 3e-3 contracts by ~0.3 per iteration
+#: but a few modes grow after ~6 iterations, so θ = 0.5 cost more iterations and
+#: factorisations than 0.3.
+DF_REUSE, SCALE_REUSE = 0.02, 0.05
+
+
+class _Factorisation:
+    """A factorised tangent kept for modified Newton, with the state it was taken at."""
+
+    def __init__(self, solve, F, lam, mu):
+        self.solve, self.F, self.lam, self.mu = solve, F, lam, mu
+
+    def fits(self, F, lam, mu) -> bool:
+        """Whether it is still close to the tangent at (F, λ, μ)."""
+        return bool(np.max(np.abs(F - self.F)) <= DF_REUSE
+                    and np.all(np.abs(lam - self.lam) <= SCALE_REUSE * np.abs(self.lam))
+                    and np.all(np.abs(mu - self.mu) <= SCALE_REUSE * np.abs(self.mu)))
 
 
 class _Implicit:
@@ -111,6 +146,10 @@ class _Implicit:
             self.mass_map = self.pattern.map_matrix(sp.coo_matrix(
                 (Mf.data, (self.order[Mf.row], self.order[Mf.col])), shape=Mf.shape))
         self.L = model.characteristic_length()
+        self.keep_tangent = False      # set by a step observer that needs J (sensitivities)
+        self.held = None               # a factorisation kept for the next step (linear.reuse)
+        self.Ke = None                 # the element-tangent buffer, reused
+        self.tangent = None
         self.stats = dict(steps=0, rejected_error=0, rejected_newton=0, newton_iterations=0,
                           factorizations=0, auto_support=self.auto_support,
                           linear_solver=self.linear.name, unknowns=self.free.size + self.ncon,
@@ -127,7 +166,7 @@ class _Implicit:
         """Newton for the state at time t; ``hist`` holds the previous states. Returns
         (u, lam, eve, zz, v, reaction, iterations) or None when Newton fails."""
         m = self.model
-        a0, a1, a2 = _bdf(order, dt, hist["dt_prev"])
+        a0, a1, a2 = bdf_coefficients(order, dt, hist["dt_prev"])
         st = m.material_state(t)
         h_eve = a1 * hist["eve"][0] + a2 * hist["eve"][1]
         h_zz = a1 * hist["zz"][0] + a2 * hist["zz"][1]
@@ -143,6 +182,7 @@ class _Implicit:
             h_v = a1 * hist["v"][0] + a2 * hist["v"][1]
         free = self.free
         prev_step = np.inf
+        held, self.held = self.held, None         # modified Newton: the last factorisation
         for it in range(1, self.opt.max_newton + 1):
             t_asm = _time.perf_counter()
             F, E = m.kinematics(u.reshape(-1, self.dim))
@@ -166,46 +206,111 @@ class _Implicit:
                 rhs = -Rf
             if not np.all(np.isfinite(rhs)):
                 return None
-            K = self.pattern.fill(m.tangent_blocks(F, S, lam_t, mu_t), extra)
-            symmetric = True
-            if m.terms and tv.size:
-                Kt = self._term_matrix(ti, tj, tv, K.shape)
-                symmetric = abs(Kt - Kt.T).max() <= 1e-12 * abs(Kt).max()
-                K = K + Kt
+            fresh = held is None or not held.fits(F, lam_t, mu_t)
+            if fresh:
+                K, symmetric = self._tangent(F, S, lam_t, mu_t, extra,
+                                             (ti, tj, tv) if m.terms else None)
             t_sol = _time.perf_counter()
             self.stats["time_assembly_s"] += t_sol - t_asm
             try:
-                delta = self.linear.solve(K, rhs, symmetric=symmetric)
+                if fresh:
+                    held = _Factorisation(self.linear.factorize(K, symmetric=symmetric),
+                                          F, lam_t, mu_t)
+                    self.stats["factorizations"] += 1
+                delta = held.solve(rhs)
             except linsolve.SingularMatrix:   # a zero pivot: treat as a failed step
                 return None
             finally:
                 self.stats["time_linear_solve_s"] += _time.perf_counter() - t_sol
-            self.stats["factorizations"] += 1
-            if not np.all(np.isfinite(delta)):
-                return None
             du = delta[:free.size][self.order]
-            u[free] += du
-            lam += delta[free.size:]
             step = np.max(np.abs(du)) if du.size else 0.0
-            if step > 0.5 * self.L:       # diverging: a wild update, cut the step
-                return None
             # stop when the update, or the error it leaves (θ/(1−θ)·|du| with the observed
             # contraction θ, Hairer & Wanner IV.8), is inside the tolerance
             theta = step / prev_step
+            if not (np.all(np.isfinite(delta)) and step <= 0.5 * self.L):
+                if fresh:                 # diverging: a wild update, cut the step
+                    return None
+                held = None               # an old factorisation: retry with a new tangent
+                continue
+            if not fresh and theta >= 1.0:
+                held = None               # an old factorisation that does not contract
+                continue
+            u[free] += du
+            lam += delta[free.size:]
             prev_step = step
+            if not self.linear.reuse or theta > THETA_REFRESH:
+                held = None               # full Newton, or contracting too slowly
             if step <= tol or (it > 1 and theta < 0.5 and theta / (1.0 - theta) * step <= tol):
+                self.held = None if self.keep_tangent else held
                 F, E = m.kinematics(u.reshape(-1, self.dim))
                 eve = E - st.e4[:, None]
                 v = a0 * u + h_u if self.inertia else None
                 reaction = np.zeros(self.ndof)
                 reaction[self.p_dofs] = -R[self.p_dofs]
+                if self.keep_tangent:        # for a sensitivity pass: J at the solution
+                    S = m.stress(st, E, a0 * eve + h_eve, zz_rate)
+                    self.tangent = self._tangent(
+                        F, S, lam_t, mu_t, extra,
+                        m.term_residual(u, t)[1:] if m.terms else None)
                 return u, lam, eve, st.zz.copy(), v, reaction, it
         return None
 
+    def _tangent(self, F, S, lam_t, mu_t, extra, term_triplets):
+        """The bordered tangent in the solver's numbering, and whether it is symmetric."""
+        self.Ke = self.model.tangent_blocks(F, S, lam_t, mu_t, out=self.Ke)
+        K = self.pattern.fill(self.Ke, extra)
+        symmetric = True
+        if term_triplets is not None and term_triplets[2].size:
+            Kt = self._term_matrix(*term_triplets, K.shape)
+            symmetric = abs(Kt - Kt.T).max() <= 1e-12 * abs(Kt).max()
+            K = K + Kt
+        return K, symmetric
 
-def _implicit(model, times, opt, progress):
+
+@dataclass
+class Step:
+    """An accepted implicit step, as a step observer sees it: the state ``u`` at ``t``
+    (BDF ``order``, step ``dt`` after ``dt_prev``), the accepted history ``u_hist`` at
+    ``t_hist`` (newest first, before this step), and the output rows ``outputs`` this
+    step filled (interpolate with :func:`interpolate_outputs`)."""
+
+    solver: _Implicit
+    t: float
+    dt: float
+    dt_prev: float
+    order: int
+    u: np.ndarray
+    lam: np.ndarray
+    t_hist: list
+    u_hist: list
+    n_accepted: int
+    outputs: range
+
+
+def interpolate_outputs(times, rows, t, t_new, t_hist, y_new, y_hist, n_accepted, span):
+    """Values at the output times ``times[rows]`` inside the step (t, t_new]: linear on
+    the first step, else the quadratic through the step and its two predecessors."""
+    out = []
+    for k in rows:
+        if times[k] >= t_new - 1e-12 * span:
+            out.append(y_new)
+        elif n_accepted == 0:
+            w = (times[k] - t) / (t_new - t)
+            out.append((1 - w) * y_hist[0] + w * y_new)
+        else:
+            out.append(_quadratic([t_new, t_hist[0], t_hist[1]], [y_new, y_hist[0], y_hist[1]],
+                                  times[k]))
+    return out
+
+
+def _implicit(model, times, opt, progress, observer=None, schedule=None):
     wall0 = _time.perf_counter()
     solver = _Implicit(model, opt)
+    solver.keep_tangent = observer is not None
+    if schedule is not None:
+        schedule = np.asarray(schedule, float)
+        if schedule.size == 0 or abs(schedule[-1] - times[-1]) > 1e-9 * max(1.0, abs(times[-1])):
+            raise UserError("a step schedule must end at the last output time")
     ndof, nel = solver.ndof, model.mesh.n_elements
     t0, t_end = float(times[0]), float(times[-1])
     st0 = model.material_state(t0)
@@ -240,6 +345,8 @@ def _implicit(model, times, opt, progress):
         dt = min(dt, dt_max, t_end - t)
         if t + dt > t_end - 1e-9 * span:
             dt = t_end - t
+        if schedule is not None:        # replayed steps: no choice, no rejection
+            dt = schedule[n_acc] - t
         order = 1 if n_acc == 0 else 2
         # predictor: polynomial through the accepted history
         if n_acc == 0:
@@ -253,6 +360,9 @@ def _implicit(model, times, opt, progress):
         # Newton stops well inside the step's error budget (quadratic convergence makes
         # the remaining error ~ the square of the last update)
         sol = solver.solve_step(t + dt, dt, order, hist, tol=max(1e-10 * solver.L, 1e-3 * scale))
+        if sol is None and schedule is not None:
+            raise SolverError(f"Newton did not converge on the scheduled step at t = {t:.6g} s",
+                              time=t)
         if sol is None:
             solver.stats["rejected_newton"] += 1
             dt *= 0.25
@@ -274,21 +384,21 @@ def _implicit(model, times, opt, progress):
             err = c * np.max(np.abs(u - u_pred)) / scale
         else:
             err = 0.0
-        if err > 1.0:
+        if err > 1.0 and schedule is None:
             solver.stats["rejected_error"] += 1
             dt *= max(0.2, 0.9 * err ** (-1.0 / (order + 1)))
             continue
         # accept
         t_new = t + dt
+        first = out
         while out < len(times) and times[out] <= t_new + 1e-12 * span:
-            if n_acc == 0:
-                w = (times[out] - t) / dt
-                U[out] = (1 - w) * us[0] + w * u
-            else:
-                U[out] = _quadratic([t_new, ts[0], ts[1]], [u, us[0], us[1]], times[out])
-            if times[out] >= t_new - 1e-12 * span:
-                U[out] = u
             out += 1
+        if out > first:
+            U[first:out] = interpolate_outputs(times, range(first, out), t, t_new, ts, u, us,
+                                               n_acc, span)
+        if observer is not None:
+            observer(Step(solver, t_new, dt, dt_prev, order, u, lam_new, ts, us, n_acc,
+                          range(first, out)))
         us = [u, us[0], us[1]]
         ts = [t_new, ts[0], ts[1]]
         eves = [eve, eves[0]]

@@ -13,7 +13,8 @@ Kernels that write per element (``deformation``, ``green_strain_rate``,
 serial one, so the results do not depend on the thread count; a thin wrapper of the same
 name gives them all threads only at large sizes (:data:`PARALLEL_WORK`). The scattering kernels
 (``internal_force``, ``scatter_add``) stay serial: parallel scattering would race or
-change the order of the sums.
+change the order of the sums. ``csc_pattern`` builds the sparsity pattern of the global
+matrix and the scatter map once per model (:class:`fourdp.fe.assembly.Pattern`).
 """
 
 from __future__ import annotations
@@ -199,10 +200,123 @@ def _tangent_blocks(F, S, dNdX, wdet, lam, mu, Ke):
 @njit(cache=True)
 def scatter_add(values, index, out):
     """out[index[j]] += values[j] over flattened element matrices; index −1 is skipped
-    (an eliminated dof)."""
-    out[:] = 0.0
+    (an eliminated dof). Accumulates: the caller starts ``out`` at zero or at a constant
+    part (the constraint border)."""
     flat = values.ravel()
     for j in range(flat.size):
         k = index[j]
         if k >= 0:
             out[k] += flat[j]
+
+
+# --- sparsity pattern: built once per model, in O(entries) without a global sort ------------
+
+@njit(cache=True)
+def _incidence(keys, n):
+    """CSR lists of where each key 0 … n−1 occurs in ``keys`` (flattened; −1 skipped):
+    (ptr, positions). Used as column → elements and column → extra entries."""
+    flat = keys.ravel()
+    ptr = np.zeros(n + 1, np.int64)
+    for j in range(flat.size):
+        if flat[j] >= 0:
+            ptr[flat[j] + 1] += 1
+    for c in range(n):
+        ptr[c + 1] += ptr[c]
+    pos = np.empty(ptr[n], np.int64)
+    nxt = ptr[:n].copy()
+    for j in range(flat.size):
+        c = flat[j]
+        if c >= 0:
+            pos[nxt[c]] = j
+            nxt[c] += 1
+    return ptr, pos
+
+
+@njit(cache=True)
+def _column_rows(c, edofs, eptr, epos, extra_rows, xptr, xpos, stamp, out, start):
+    """The distinct rows of column c (each stamped with c, so a repeat is skipped),
+    written to out[start:] when ``out`` is long enough; returns how many."""
+    m = edofs.shape[1]
+    k = 0
+    write = out.size > 0
+    for j in range(eptr[c], eptr[c + 1]):
+        e = epos[j] // m                        # position in edofs.ravel() → element
+        for a in range(m):
+            r = edofs[e, a]
+            if r >= 0 and stamp[r] != c:
+                stamp[r] = c
+                if write:
+                    out[start + k] = r
+                k += 1
+    for j in range(xptr[c], xptr[c + 1]):
+        r = extra_rows[xpos[j]]
+        if stamp[r] != c:
+            stamp[r] = c
+            if write:
+                out[start + k] = r
+            k += 1
+    return k
+
+
+@njit(cache=True)
+def csc_pattern(edofs, n, extra_rows, extra_cols, element_index, extra_index):
+    """Sorted CSC pattern (indptr, indices) of the n × n matrix with an entry for every
+    pair of one element's dofs ``edofs`` (nel, m; −1 = eliminated, skipped) and for every
+    extra pair (extra_rows[j], extra_cols[j]); fills the maps from those pairs to CSC
+    positions: ``element_index`` (nel·m·m, the order of the flattened element matrices
+    (nel, m, m); −1 for an eliminated dof) and ``extra_index``. Two passes over the
+    columns — count, then fill, sort and locate — so the cost is that of the entries,
+    with no global sort and no search."""
+    nel, m = edofs.shape
+    if element_index.size != nel * m * m or extra_index.size != extra_rows.size:
+        raise ValueError("csc_pattern: index arrays of the wrong size")
+    eptr, epos = _incidence(edofs, n)
+    xptr, xpos = _incidence(extra_cols, n)
+    stamp = np.full(n, -1, np.int64)
+    none = np.empty(0, np.int64)
+    indptr = np.zeros(n + 1, np.int64)
+    for c in range(n):
+        indptr[c + 1] = indptr[c] + _column_rows(c, edofs, eptr, epos, extra_rows, xptr, xpos,
+                                                 stamp, none, 0)
+    indices = np.empty(indptr[n], np.int64)
+    stamp[:] = -1
+    element_index[:] = -1
+    loc = np.empty(n, np.int64)                   # row → position, valid inside column c
+    for c in range(n):
+        lo, hi = indptr[c], indptr[c + 1]
+        _column_rows(c, edofs, eptr, epos, extra_rows, xptr, xpos, stamp, indices, lo)
+        indices[lo:hi].sort()
+        for k in range(lo, hi):
+            loc[indices[k]] = k
+        for j in range(eptr[c], eptr[c + 1]):
+            e, q = epos[j] // m, epos[j] % m
+            for p in range(m):
+                r = edofs[e, p]
+                if r >= 0:
+                    element_index[(e * m + p) * m + q] = loc[r]
+        for j in range(xptr[c], xptr[c + 1]):
+            extra_index[xpos[j]] = loc[extra_rows[xpos[j]]]
+    return indptr, indices
+
+
+@njit(cache=True)
+def _find(indptr, indices, r, c):
+    """Position of entry (r, c) in a sorted CSC pattern (binary search), −1 if absent."""
+    lo, hi = indptr[c], indptr[c + 1]
+    while lo < hi:
+        mid = (lo + hi) // 2
+        if indices[mid] < r:
+            lo = mid + 1
+        else:
+            hi = mid
+    return lo if lo < indptr[c + 1] and indices[lo] == r else -1
+
+
+@njit(cache=True)
+def csc_positions(rows, cols, indptr, indices):
+    """Positions of the entries (rows[j], cols[j]) in a sorted CSC pattern; −1 for an
+    entry outside it."""
+    out = np.empty(rows.size, np.int64)
+    for j in range(rows.size):
+        out[j] = _find(indptr, indices, rows[j], cols[j])
+    return out

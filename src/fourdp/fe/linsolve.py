@@ -3,7 +3,8 @@
 Every Newton iteration solves J δ = −r, where J is the tangent K (symmetric) or, when ties
 are kept as Lagrange multipliers, the bordered saddle-point matrix [[K, A], [Aᵀ, 0]]
 (symmetric indefinite). The strategies below do that one job; the integrator picks one by
-name (``SolverOptions.linear_solver``) and never touches a factorisation itself.
+name (``SolverOptions.linear_solver``) and never touches a factorisation itself: it asks
+for one (:meth:`LinearSolver.factorize`) and solves with it as long as it likes.
 
 =================  =======================================================================
 name               what it does
@@ -34,6 +35,13 @@ iterations (10× to 40× slower than the best direct solve), GMRES with ILU does
 converge beyond 2000 unknowns, and the last factorisation as a GMRES preconditioner for
 the next Newton iterations (12–20 iterations after a time step) cost more than it saved
 (10⁵-unknown 3D run: 266 against 233 CPU s).
+
+At 10⁵ unknowns in 3D one PARDISO factorisation is ~107 GFlop (7.6·10⁷ entries in L,
+~4 CPU s) while a solve with it is 0.2 s, so large systems keep a factorisation over Newton
+iterations and steps (:data:`REUSE`; modified Newton, the integrator decides when it is
+too old). PARDISO options were measured on that matrix and left at their defaults:
+Cholesky (mtype 2) and the two-level parallel factorisation (iparm[23] = 1) were no
+faster than Bunch–Kaufman, and a single-precision factorisation meets a zero pivot.
 
 A strategy is a class with a ``name``; :data:`LINEAR_SOLVERS` is the registry (a bench or
 a test may add one). The unknowns are numbered by the strategy's :meth:`numbering` before
@@ -74,6 +82,7 @@ class LinearSolver:
 
     def __init__(self, bordered: bool = False):
         self.bordered = bordered
+        self.reuse = False                   # set by make(): see REUSE
         self.stats = dict(factorizations=0, time_factor_s=0.0, time_solve_s=0.0)
 
     def numbering(self, edofs: np.ndarray, n: int) -> np.ndarray | None:
@@ -85,14 +94,23 @@ class LinearSolver:
         """Factorise J; return the function b ↦ J⁻¹ b. Raises :class:`SingularMatrix`."""
         raise NotImplementedError
 
-    def solve(self, J: sp.csc_matrix, rhs: np.ndarray, symmetric: bool = True) -> np.ndarray:
+    def factorize(self, J: sp.csc_matrix, symmetric: bool = True):
+        """:meth:`factor` with its time and count in ``stats``; the returned function (timed
+        too) solves with J for any right-hand side until this solver factorises again."""
         t0 = time.perf_counter()
         inverse = self.factor(J, symmetric)
-        t1 = self._timed("time_factor_s", t0)
+        self._timed("time_factor_s", t0)
         self.stats["factorizations"] += 1
-        x = inverse(rhs)
-        self._timed("time_solve_s", t1)
-        return x
+
+        def solve(rhs):
+            t1 = time.perf_counter()
+            x = inverse(rhs)
+            self._timed("time_solve_s", t1)
+            return x
+        return solve
+
+    def solve(self, J: sp.csc_matrix, rhs: np.ndarray, symmetric: bool = True) -> np.ndarray:
+        return self.factorize(J, symmetric)(rhs)
 
     def _timed(self, key: str, t0: float) -> float:
         t1 = time.perf_counter()
@@ -179,8 +197,11 @@ class Pardiso(LinearSolver):
             self.stats["analyses"] += 1
         self._timed("time_analysis_s", t0)
         h.factor(J)
+        generation = h.generation
 
         def inverse(rhs):
+            if h.generation != generation:
+                raise RuntimeError("PARDISO: this factorisation was replaced by a newer one")
             x = h.solve(rhs)
             r = rhs - J @ x
             scale = np.linalg.norm(rhs)
@@ -223,6 +244,7 @@ class _PardisoHandle:
         self.n = 0
         self._key = None
         self._data = np.zeros(1)
+        self.generation = 0                       # counts factorisations: a stale one fails
 
     def _call(self, phase: int, b=None, x=None) -> None:
         err = ctypes.c_int32(0)
@@ -265,21 +287,24 @@ class _PardisoHandle:
         has[row[row == col]] = True
         d = np.flatnonzero(~has)
         row, col = np.concatenate([row, d]), np.concatenate([col, d])
-        src = np.concatenate([src, np.full(d.size, J.nnz)])   # → an appended 0.0
+        src = np.concatenate([src, np.full(d.size, J.nnz)])   # → a stored 0.0
         order = np.lexsort((col, row))
         self._src = src[order]
         self.ia = np.concatenate([[0], np.cumsum(np.bincount(row, minlength=n))]
                                  ).astype(np.int32) + 1
         self.ja = col[order].astype(np.int32) + 1
         self.n = n
-        self._data = np.zeros(self.ja.size)
+        self._data = np.zeros(self.ja.size)      # refilled in place: no fresh pages per factor
+        self._added = np.flatnonzero(self._src == J.nnz)
         self._key = (J.indptr.copy(), J.indices.copy())
         self._call(11)
         return True
 
     def factor(self, J: sp.csc_matrix) -> None:
-        self._data = np.append(J.data, 0.0)[self._src]
+        np.take(J.data, self._src, out=self._data, mode="clip")
+        self._data[self._added] = 0.0                  # the stored zero diagonals
         self._call(22)
+        self.generation += 1
 
     def solve(self, rhs: np.ndarray) -> np.ndarray:
         b = np.ascontiguousarray(rhs, dtype=np.float64)
@@ -318,6 +343,16 @@ AUTO: dict[int, list[tuple[int, str]]] = {
 AUTO_BORDERED: list[tuple[int, str]] = [(30_000, "pardiso"), (0, "lu")]
 
 
+#: from how many unknowns the implicit integrator keeps a factorisation over Newton
+#: iterations and steps (modified Newton: a new tangent only when the iteration stops
+#: contracting fast or the state has moved on), per dimension; none in 2D. Measured
+#: (bench/scaling.py, CPU s, same shapes to 1e-8 mm): 3D gripper 0–90 s, 13.6 k unknowns
+#: 15.6 → 12.6, 10⁵: 202–221 → 128–132 (29 → 16 factorisations); 2D Fig. 2(b) 0–0.5 s,
+#: 31 k: 27.7 → 30.2, 124 k: 62.5 → 58.0 — no gain, a 2D solve costs too much against
+#: its factorisation.
+REUSE: dict[int, int] = {3: 10_000}
+
+
 def available(name: str) -> bool:
     """Whether the strategy can run here (PARDISO needs MKL)."""
     return name != "pardiso" or _mkl_pardiso() is not None
@@ -344,4 +379,6 @@ def make(name: str, n: int, dim: int, bordered: bool = False) -> LinearSolver:
     if bordered and cls in (SuperLURCM, SuperLUMinimumDegree):
         # diagonal pivots meet the zero block of the multipliers: fall back to pivoting
         cls = SuperLUPivoting
-    return cls(bordered)
+    solver = cls(bordered)
+    solver.reuse = dim in REUSE and n >= REUSE[dim]
+    return solver

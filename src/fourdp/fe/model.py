@@ -250,10 +250,13 @@ class Model:
         return f.ravel()
 
     def tangent_blocks(self, F: np.ndarray, S: np.ndarray, lam: np.ndarray,
-                       mu: np.ndarray) -> np.ndarray:
+                       mu: np.ndarray, out: np.ndarray | None = None) -> np.ndarray:
+        """Element tangents (nel, nen·dim, nen·dim); ``out``: a buffer to fill instead of a
+        new array (the integrator's, reused: 200 MB of fresh pages per tangent at 10⁵
+        unknowns in 3D cost more than the copy)."""
         g = self.geometry
         n = g.dNdX.shape[2] * self.mesh.dim
-        Ke = np.empty((self.mesh.n_elements, n, n))
+        Ke = np.empty((self.mesh.n_elements, n, n)) if out is None else out
         tangent_blocks(F, S, g.dNdX, g.wdet, lam, mu, Ke)
         return Ke
 
@@ -287,14 +290,16 @@ class Model:
             cons.fix([cc], [0], "free-body support C")
         return cons
 
-    def simulate(self, times, options: SolverOptions | None = None, progress=None):
+    def simulate(self, times, options: SolverOptions | None = None, progress=None, *,
+                 observer=None, schedule=None):
         """Run the forward simulation (``runSimulation``) and return a :class:`Result`.
 
         ``times`` are the output times (s); the first is the start, the stimulus clock
-        starts at 0.
+        starts at 0. ``observer`` and ``schedule``: see :func:`fourdp.fe.integrators.integrate`.
         """
         from .integrators import integrate
-        return integrate(self, np.asarray(times, float), options or SolverOptions(), progress)
+        return integrate(self, np.asarray(times, float), options or SolverOptions(), progress,
+                         observer=observer, schedule=schedule)
 
 
 @dataclass

@@ -34,6 +34,11 @@ class Term:
     def energy(self, u: np.ndarray, t: float) -> float:
         return 0.0
 
+    def summary(self, u: np.ndarray, t: float) -> dict | None:
+        """Figures a run's summary reports for this term (JSON-ready: numbers, lists,
+        strings; units in the keys), e.g. a contact force; None reports nothing."""
+        return None
+
     @classmethod
     def from_table(cls, table, select_nodes) -> "Term":
         """Build from a ``[[terms]]`` table; ``select_nodes(table, key)`` resolves a node

@@ -27,6 +27,7 @@ resumes from there.
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import multiprocessing as mp
 import os
@@ -57,6 +58,12 @@ class Executor:
     def describe(self) -> str:
         return self.name
 
+    @contextlib.contextmanager
+    def mapper(self):
+        """``map(fn, items) -> list`` on this executor's workers while the block runs —
+        how a population optimiser evaluates a generation (``fn`` and items picklable)."""
+        yield lambda fn, items: [fn(x) for x in items]
+
 
 class SerialExecutor(Executor):
     name = "serial"
@@ -77,6 +84,10 @@ def _init_worker(events) -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)       # the parent handles Ctrl-C
 
 
+def _init_map_worker() -> None:
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
 def _run_in_worker(task: CaseTask) -> str:
     run_case(task, _QUEUE.put)
     return task.key
@@ -90,6 +101,18 @@ class ProcessExecutor(Executor):
 
     def describe(self) -> str:
         return f"processes ({self.workers} workers)"
+
+    @contextlib.contextmanager
+    def mapper(self):
+        ctx = mp.get_context("forkserver")
+        ctx.set_forkserver_preload(["fourdp.study.case"])
+        pool = ProcessPoolExecutor(self.workers, mp_context=ctx, initializer=_init_map_worker)
+        try:
+            yield lambda fn, items: list(pool.map(fn, items))
+        except BaseException:
+            _terminate(pool)
+            raise
+        pool.shutdown(wait=True)
 
     def execute(self, tasks, handle):
         if not tasks:
@@ -190,20 +213,32 @@ class DaskExecutor(Executor):
             return f"dask ({self.scheduler})"
         return f"dask (LocalCluster, {self.workers or os.cpu_count()} workers)"
 
+    def _connect(self):
+        """(client, cluster or None): the given scheduler, else a LocalCluster."""
+        from distributed import Client, LocalCluster
+        if self.scheduler:
+            return Client(self.scheduler, timeout="20s"), None
+        extra = {"preload": ["fourdp.study.executors"]} if self.processes else {}
+        cluster = LocalCluster(n_workers=self.workers or os.cpu_count() or 1,
+                               threads_per_worker=1, processes=self.processes,
+                               dashboard_address=None, silence_logs=logging.ERROR, **extra)
+        return Client(cluster), cluster
+
+    @contextlib.contextmanager
+    def mapper(self):
+        client, cluster = self._connect()
+        try:
+            yield lambda fn, items: client.gather(client.map(fn, list(items), pure=False))
+        finally:
+            client.close()
+            if cluster is not None:
+                cluster.close()
+
     def execute(self, tasks, handle):
         if not tasks:
             return
-        from distributed import Client, LocalCluster, Queue
-        cluster = None
-        if self.scheduler:
-            client = Client(self.scheduler, timeout="20s")
-        else:
-            extra = {"preload": ["fourdp.study.executors"]} if self.processes else {}
-            cluster = LocalCluster(n_workers=self.workers or os.cpu_count() or 1,
-                                   threads_per_worker=1, processes=self.processes,
-                                   dashboard_address=None, silence_logs=logging.ERROR,
-                                   **extra)
-            client = Client(cluster)
+        from distributed import Queue
+        client, cluster = self._connect()
         futures = {}
         try:
             q = Queue(f"fourdp-study-{uuid.uuid4().hex}", client=client)

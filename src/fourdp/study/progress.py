@@ -59,20 +59,29 @@ class RichProgress(Reporter):
             self.tasks[key] = self.progress.add_task(f"  {escape(case.label)}", total=None,
                                                      info="starting")
         elif kind == "eval" and key in self.tasks:
-            x = ", ".join(f"{n} = {v:.5g}" for n, v in zip(self.names, event["x"]))
+            names, metric = _names(case, self.names, self.metric)
+            x = ", ".join(f"{n} = {v:.5g}" for n, v in zip(names, event["x"]))
             self.progress.update(self.tasks[key], completed=event["i"] + 1,
-                                 info=f"it {event['i']}: {x} → {self.metric} = "
+                                 info=f"it {event['i']}: {x} → {metric} = "
                                       f"{event['metric']:.5g}")
         elif kind in ("done", "failed"):
             if key in self.tasks:
                 self.progress.remove_task(self.tasks.pop(key))
             self.progress.advance(self.overall)
-            self.progress.console.print(_ending(case, event, self.names, self.metric))
+            self.progress.console.print(_ending(case, event,
+                                                *_names(case, self.names, self.metric)))
 
     def end(self):
         if self.progress is not None:
             self.progress.stop()
             self.progress = None
+
+
+def _names(case, names, metric):
+    """The case's own variable and metric names (the stages of a chain differ)."""
+    header = case.info.get("header", {})
+    return (json.loads(header["variable_names"]) if "variable_names" in header else names,
+            header.get("metric_name", metric))
 
 
 def _ending(case, event, names, metric) -> str:

@@ -69,6 +69,7 @@ class CaseRecord:
     status: str = "pending"
     final: dict | None = None        # the done/failed record
     starts: int = 0
+    inputs: dict = field(default_factory=dict)   # a stage's values from earlier stages
 
     @property
     def key(self) -> str:
@@ -82,7 +83,9 @@ class CaseRecord:
         """One journal record (the same rule for a reader replaying the log and for the
         live runner): an evaluation with index i replaces the history from i on."""
         kind = rec.get("t")
-        if kind == "start":
+        if kind == "inputs":
+            self.inputs = dict(rec["values"])
+        elif kind == "start":
             self.starts += 1
             if self.final is None:
                 self.status = "running"
@@ -217,7 +220,8 @@ def _write_case(g: h5py.Group, case: CaseRecord) -> None:
     g.attrs.update({"key": case.key, "label": case.label, "status": case.status,
                     "coords": json.dumps(info["coords"]), "index": json.dumps(info["index"]),
                     "settings": json.dumps(info["settings"]), "n_nodes": info["n_nodes"],
-                    "dim": info["dim"], "starts": case.starts})
+                    "dim": info["dim"], "starts": case.starts,
+                    "inputs": json.dumps(case.inputs)})
     final = case.final or {}
     g.attrs.update({"failure": final.get("failure", ""), "reason": final.get("reason", ""),
                     "traceback": final.get("traceback", "")})
@@ -267,6 +271,7 @@ def _read_case(g: h5py.Group, case: CaseRecord) -> None:
     a = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in g.attrs.items()}
     case.status = a["status"]
     case.starts = int(a.get("starts", 0))
+    case.inputs = json.loads(a.get("inputs", "{}"))
     arrays = {name: g[name][()] for name in _COLUMNS}
     n = arrays["metric"].shape[0]
     for i in range(n):
@@ -324,6 +329,16 @@ def to_dataset(record: StudyRecord) -> xr.Dataset:
     first = m["cases"][0]["header"]
     metric_unit = first.get("metric_unit", "")
     var_names = json.loads(first["variable_names"])
+    if any(json.loads(c.info["header"]["variable_names"]) != var_names for c in record.cases):
+        # the stages of a chained study design different variables: number them (each
+        # case's own names are in its attrs, ``case_variables``)
+        n = max(len(json.loads(c.info["header"]["variable_names"])) for c in record.cases)
+        var_names = [f"x{i}" for i in range(n)]
+        mixed = {c.label: {k: json.loads(c.info["header"][f"variable{s}"])
+                           for k, s in (("names", "_names"), ("paths", "s"),
+                                        ("units", "_units"))} for c in record.cases}
+    else:
+        mixed = None
     n_vars = len(var_names)
     n_iter = max([len(c.rows) for c in record.cases] + [0])
     n_nodes = max(c.info["n_nodes"] for c in record.cases)
@@ -380,7 +395,8 @@ def to_dataset(record: StudyRecord) -> xr.Dataset:
         c = np.array(case.info["connectivity"], dtype=np.int64)
         connectivity[idx][:c.shape[0], :c.shape[1]] = c
 
-    var_units = json.loads(first["variable_units"])
+    var_units = json.loads(first["variable_units"]) if mixed is None else [
+        "per case: see the case_variables attribute"]
     data = {}
     for name, values in per_case.items():
         d = schema.dims(name)
@@ -413,6 +429,8 @@ def to_dataset(record: StudyRecord) -> xr.Dataset:
         "files": json.dumps([f["path"] for f in m["files"]]),
         "complete": int(record.complete), "live": int(record.live),
         "read_from": record.source, "table": json.dumps(m.get("table", {})),
+        **({"case_variables": json.dumps(mixed)} if mixed else {}),
+        **({"results": json.dumps(m["results"])} if m.get("results") else {}),
         **{f"cases_{s}": n for s, n in counts.items()},
     }
     return xr.Dataset(data, coords=coords, attrs=attrs)

@@ -39,6 +39,7 @@ from .executors import WorkerLost, make_executor
 from .journal import RunJournal
 from .progress import Reporter
 from .record import FINAL, StudyRecord
+from .stages import chain_results, run_stages
 from .studyfile import StudySpec, changed_files
 
 EXIT_OK, EXIT_OUT_OF_REACH, EXIT_CASES_FAILED, EXIT_INTERRUPTED = 0, 4, 5, 130
@@ -58,6 +59,11 @@ class RunResult:
     resumed: int = 0               # unfinished cases picked up from an earlier session
     wall_time_s: float = 0.0
 
+    @property
+    def results(self) -> dict:
+        """A chained study's named results (:func:`.stages.chain_results`); {} otherwise."""
+        return chain_results(self.record)
+
     def failures(self) -> dict[str, int]:
         out: dict[str, int] = {}
         for c in self.record.cases:
@@ -70,7 +76,8 @@ class RunResult:
     def exit_code(self) -> int:
         if self.interrupted:
             return EXIT_INTERRUPTED
-        failures = self.failures()
+        # a stage stopped by an earlier one's failure: that failure decides the code
+        failures = {k: n for k, n in self.failures().items() if k != "upstream"}
         if self.lost or any(k != "out_of_reach" for k in failures):
             return EXIT_CASES_FAILED
         if failures:
@@ -128,12 +135,14 @@ def run_study(spec: StudySpec, *, output: str | Path | None = None,
                "cases": len(todo)}
     journal.session_log().append(session)
     record.sessions.append({k: v for k, v in session.items() if k != "t"})
-    tasks = [spec.task(spec.cases[int(c.key)], replay=c.rows, plugin_dirs=plugin_dirs)
-             for c in todo]
     try:
         live.snapshot(clean=True)
-        reporter.begin(record, len(tasks), ex.describe())
-        ex.execute(tasks, live.handle)
+        reporter.begin(record, len(todo), ex.describe())
+        if spec.stages:            # one after another, each fed by the ones before
+            run_stages(spec, record, ex.execute, live.handle, plugin_dirs)
+        else:
+            ex.execute([spec.task(spec.cases[int(c.key)], replay=c.rows,
+                                  plugin_dirs=plugin_dirs) for c in todo], live.handle)
     except KeyboardInterrupt:
         result.interrupted = True
     except WorkerLost as exc:
@@ -235,6 +244,8 @@ def _journal_from(journal: RunJournal, record: StudyRecord) -> None:
     journal.create(record.manifest)
     for case in record.cases:
         log = journal.case_log(case.key)
+        if case.inputs:
+            log.append({"t": "inputs", "case": case.key, "values": case.inputs})
         for row in case.rows:
             log.append({**row, "case": case.key})
         if case.final is not None:

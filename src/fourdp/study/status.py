@@ -13,6 +13,7 @@ import time
 from pathlib import Path
 
 from .record import load
+from .stages import chain_results
 
 
 def study_status(path: str | Path) -> dict:
@@ -41,6 +42,7 @@ def study_status(path: str | Path) -> dict:
                                for s in record.sessions), 3),
         "sessions": len(record.sessions), "study_hash": record.manifest["hash"],
         "cases": cases,
+        **({"results": chain_results(record)} if record.manifest.get("results") else {}),
     }
 
 

@@ -10,6 +10,8 @@ and the table to print. ``studyctl run STUDY.toml`` runs it; ``load_study`` chec
     scheduler = "tcp://host:8786"    # optional, dask only: an existing Dask scheduler
     histories = false                # true: record every simulation's positions at every
                                      # output time, not only the final shape
+    plugins = ["my_plugins"]         # optional: plugin directories or .py files, relative
+                                     # to this file (also loaded by the workers)
     [study.set]                      # optional: fields fixed for every case, by path
     "model.mesh.nodes" = [31, 9]
 
@@ -33,6 +35,9 @@ and the table to print. ``studyctl run STUDY.toml`` runs it; ``load_study`` chec
     names = { length = "l", chord_fixed = "l_c" }   # symbols for headers and notes
     columns = [ { value = "h", header = "h (mm)", format = ".0f" }, ... ]
                                      # value: an axis name, or one of tables.QUANTITIES
+
+A chained study — a calibration whose result feeds a design — has ``[[stages]]`` instead
+of a design and a sweep (format in :mod:`.stages`).
 
 Settings are applied in this order: the model file, the design's ``[design.set]``,
 ``[study.set]``, then the axes. Every case is checked before anything runs (its design
@@ -63,8 +68,9 @@ from ..design.loop import design_simulator
 from ..design.record import header_attrs
 from ..errors import UserError
 from ..modelfile import ModelData
-from ..plugins import Plugins, plugin_manager
+from ..plugins import Plugins, plugin_manager, plugin_paths_of
 from . import sweep, tables
+from .stages import Stage, parse_stages
 from .sweep import Axis, Case
 
 EXECUTORS = ("serial", "processes", "dask")
@@ -115,13 +121,23 @@ class StudySpec:
     model_data: ModelData        # the design's model with its [design.set] applied
     case_info: dict              # key → header attrs, mesh sizes, connectivity
     histories: bool = False
+    stages: list[Stage] = field(default_factory=list)    # a chained study (stages.py)
+    results: dict = field(default_factory=dict)          # its named results
+    plugin_paths: tuple = ()     # the study's own plugins = [...] (absolute)
 
-    def task(self, case: Case, replay: list | None = None,
-             plugin_dirs: tuple = ()) -> CaseTask:
-        design, model_data = sweep.apply(case.settings, self.design, self.model_data)
-        return CaseTask(case.key, case.label, design, str(self.design_source),
-                        self.design_text, model_data, list(replay or []),
-                        tuple(str(Path(d).resolve()) for d in plugin_dirs), self.histories)
+    def task(self, case: Case, replay: list | None = None, plugin_dirs: tuple = (),
+             extra: dict | None = None) -> CaseTask:
+        """What a worker needs for ``case``; ``extra`` settings (a stage's inputs) go last."""
+        if self.stages:
+            st = self.stages[int(case.key)]
+            base = (st.design, st.design_source, st.design_text, st.model_data)
+        else:
+            base = (self.design, self.design_source, self.design_text, self.model_data)
+        design, model_data = sweep.apply({**case.settings, **(extra or {})}, base[0], base[3])
+        dirs = tuple(str(Path(d).resolve()) for d in plugin_dirs) + tuple(
+            p for p in self.plugin_paths if p not in plugin_dirs)
+        return CaseTask(case.key, case.label, design, str(base[1]), base[2], model_data,
+                        list(replay or []), dirs, self.histories)
 
     def manifest(self) -> dict:
         """Everything the record needs to describe the study without the files or plugins."""
@@ -131,6 +147,8 @@ class StudySpec:
             "hash": self.hash, "files": self.files, "fourdp_version": __version__,
             "units": "mm, s, N, MPa", "axes": [a.to_json() for a in self.axes],
             "fixed": self.fixed, "table": self.table, "histories": self.histories,
+            "stages": [st.to_json(self.source.parent) for st in self.stages],
+            "results": self.results, "plugins": list(self.plugin_paths),
             "cases": [{"key": c.key, "index": list(c.index), "coords": c.coords,
                        "settings": c.settings, "label": c.label, **self.case_info[c.key]}
                       for c in self.cases],
@@ -147,27 +165,43 @@ def load_study(path: str | Path, plugins: Plugins | None = None) -> StudySpec:
     if not re.match(r"^[A-Za-z0-9_.\-]+$", name):
         raise st.error("name", f"must be a file-name-safe word (letters, digits, _ . -), "
                        f"got {name!r}")
+    plugin_paths = plugin_paths_of(st, path.parent)
+    if plugin_paths:
+        plugins = plugins.with_paths(plugin_paths)
+    chained = "stages" in top
 
-    # the base design: a design file, or [design] inline
+    # the base design: a design file, or [design] inline (a chained study: its stages')
     inline = "design" in top
+    if chained and (inline or "design" in st):
+        raise (st if "design" in st else top).error(
+            "design", "a study with [[stages]] takes its designs from the stages, not here")
     if inline and "design" in st:
         raise st.error("design", "give either design = \"FILE\" here or an inline [design] "
                        "table, not both")
-    if inline:
-        design_source, design_top = path, None
-        dt = top.table("design")
+    stage_list, results = [], {}
+    if chained:
+        stage_list, results = parse_stages(top, path, plugins)
+        first = stage_list[0]
+        design_source, base_design, design_text = (first.design_source, first.design,
+                                                   first.design_text)
+        base_model = first.model_data
     else:
-        if "design" not in st:
-            raise st.error("design", "is required: a design file (design = \"FILE.toml\") "
-                           "or an inline [design] table")
-        design_source = path.parent / st.string("design")
-        if not design_source.is_file():
-            raise st.error("design", f"design file {design_source} not found")
-        design_top = load_toml(design_source)
-        dt = design_top.table("design")
-    base_design = {k: v for k, v in dt.data.items() if k != "set"}
-    design_text = dt.text or ""
-    base = design_from_table(dt, design_source, plugins, design_top)
+        if inline:
+            design_source, design_top = path, None
+            dt = top.table("design")
+        else:
+            if "design" not in st:
+                raise st.error("design", "is required: a design file (design = \"FILE.toml\") "
+                               "or an inline [design] table (or [[stages]])")
+            design_source = path.parent / st.string("design")
+            if not design_source.is_file():
+                raise st.error("design", f"design file {design_source} not found")
+            design_top = load_toml(design_source)
+            dt = design_top.table("design")
+        base_design = {k: v for k, v in dt.data.items() if k != "set"}
+        design_text = dt.text or ""
+        base = design_from_table(dt, design_source, plugins, design_top)
+        base_model = base.model_data
 
     executor = st.string("executor", "processes", choices=EXECUTORS)
     workers = st.integer("workers", None, minimum=1) if "workers" in st else None
@@ -180,19 +214,29 @@ def load_study(path: str | Path, plugins: Plugins | None = None) -> StudySpec:
     st.finish()
 
     sw = top.table("sweep", {})
-    axes = [_axis(at, base, base_design) for at in sw.tables("axes", [])]
+    if chained:
+        if sw.data:
+            raise sw.error("axes", "a study with [[stages]] runs each stage once: it has no "
+                           "sweep (make a sweep a stage of its own study)")
+        axes = [Axis("stage", tuple(s.name for s in stage_list), None, (), "",
+                     "stage of the chained study")]
+    else:
+        axes = [_axis(at, base, base_design) for at in sw.tables("axes", [])]
     sw.finish()
     _check_axes(axes, fixed, sw)
     table = tables.parse_table(top.table("table", None), axes)
     top.finish()
 
     cases = sweep.expand(axes, fixed)
-    files = _files(path, design_source, base.model_data)
+    sources = ([(s.design_source, s.model_data) for s in stage_list] if chained
+               else [(design_source, base_model)])
+    files = _files(path, sources, plugin_paths)
     spec = StudySpec(name=name, source=path, axes=axes, fixed=fixed, cases=cases,
                      executor=executor, workers=workers, scheduler=scheduler, table=table,
                      files=files, hash=study_hash(files, path.name), design=base_design,
                      design_source=design_source, design_text=design_text,
-                     model_data=base.model_data, case_info={}, histories=histories)
+                     model_data=base_model, case_info={}, histories=histories,
+                     stages=stage_list, results=results, plugin_paths=plugin_paths)
     _check_cases(spec, plugins, top, sw)
     return spec
 
@@ -326,14 +370,21 @@ def _jsonable(attrs: dict) -> dict:
     return {k: (v.item() if hasattr(v, "item") else v) for k, v in attrs.items()}
 
 
-def _files(study: Path, design: Path, model_data: ModelData) -> list[dict]:
-    """Every file the study reads, with its text; paths relative to the study file."""
+def _files(study: Path, sources: list[tuple[Path, ModelData]],
+           plugin_paths: tuple = ()) -> list[dict]:
+    """Every file the study reads (its designs, their models and includes, its plugin
+    files), with its text; paths relative to the study file."""
     found: dict[str, str] = {}
-    for p in (study, design):
+    for p in [study] + [d for d, _ in sources]:
         found.setdefault(str(p), p.read_text(encoding="utf-8"))
-    for file, text in getattr(model_data, "origins", {}).values():
-        if file and file not in found:
-            found[file] = text if text is not None else Path(file).read_text(encoding="utf-8")
+    for _, model_data in sources:
+        for file, text in getattr(model_data, "origins", {}).values():
+            if file and file not in found:
+                found[file] = text if text is not None else Path(file).read_text(
+                    encoding="utf-8")
+    for p in plugin_paths:
+        for f in ([Path(p)] if Path(p).is_file() else sorted(Path(p).glob("*.py"))):
+            found.setdefault(str(f), f.read_text(encoding="utf-8"))
     out = {}
     for file, text in found.items():
         rel = os.path.normpath(os.path.relpath(file, study.parent))
@@ -343,9 +394,13 @@ def _files(study: Path, design: Path, model_data: ModelData) -> list[dict]:
 
 
 def study_hash(files: list[dict], study_name: str) -> str:
-    """sha256 of the parsed content of every file (comments and run fields excluded)."""
+    """sha256 of the parsed content of every TOML file (comments and run fields excluded)
+    and of the text of any other (a plugin file)."""
     content = {}
     for f in files:
+        if not f["path"].endswith(".toml"):          # a plugin's source: its text counts
+            content[f["path"]] = f["sha256"]
+            continue
         data = tomllib.loads(f["text"])
         if f["path"] == study_name and isinstance(data.get("study"), dict):
             data["study"] = {k: v for k, v in data["study"].items() if k not in RUN_FIELDS}

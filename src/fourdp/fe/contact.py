@@ -1,0 +1,363 @@
+"""Frictionless contact: the geometry of gaps, their penalty forces and tangents.
+
+Two kinds of gap, each with a penalty energy ½ k ⟨−g⟩² (k in N/mm per node, ⟨·⟩ the
+positive part), so the force on a node is k·(penetration) along the contact normal and
+the tangent k (∇g ∇gᵀ + g ∇²g) is the exact second derivative (Newton converges
+quadratically once the set of nodes in contact settles):
+
+``node_obstacle``
+    a node against a rigid obstacle whose signed distance is known in closed form — a
+    plane (g = (x − p)·n) or a circle / cylinder (g = |P(x − c)| − r with P the projector
+    normal to the axis). Vectorised NumPy: one gap per node, no search.
+``node_segment`` (numba)
+    self-contact in 2D: each boundary node against the part's own boundary polyline
+    (segments between consecutive boundary nodes, oriented with the body on their left),
+    g = ((x_p − x_a) × (x_b − x_a)) / |x_b − x_a|, negative inside. A node is paired with
+    the segment it penetrates least among those that (i) it projects onto, (ii) it lies
+    less than ``depth`` behind, (iii) faces it (outward normals more than 120° apart)
+    and (iv) were at least ``exclude`` mm away in the as-printed shape if on the same
+    body — which drops a node's own and neighbouring segments and the opposite face of a
+    thin strip; two bodies of one mesh (two fingers) are never excluded. Candidates come
+    from a uniform grid of segment midpoints (cell ≥ half the longest segment + depth, so
+    a node's segments lie in its own or the 8 neighbouring cells).
+
+Forces obey action–reaction: g is invariant to translating all three nodes, so the force
+on the node is minus the sum on the segment's two nodes.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+from numba import njit
+
+from ..errors import UserError
+
+
+# --- rigid obstacles ------------------------------------------------------------------
+
+def plane_gap(x: np.ndarray, point: np.ndarray, normal: np.ndarray):
+    """Signed distances (m,), unit normals (m, d) and gap Hessians (zero) of points x
+    (m, d) from the plane through ``point`` with unit ``normal`` (into the free side)."""
+    g = (x - point) @ normal
+    n = np.broadcast_to(normal, x.shape)
+    return g, n, np.zeros((x.shape[0], x.shape[1], x.shape[1]))
+
+
+def cylinder_gap(x: np.ndarray, center: np.ndarray, radius: float, axis=None):
+    """Signed distances, outward normals and gap Hessians of points x (m, d) from a circle
+    (2D) or a cylinder of unit ``axis`` through ``center`` (3D): g = ρ − r with ρ the
+    distance from the axis; ∇²g = (P − n nᵀ)/ρ."""
+    d = x - center
+    dim = x.shape[1]
+    P = np.eye(dim) if axis is None else np.eye(dim) - np.outer(axis, axis)
+    dp = d @ P
+    rho = np.linalg.norm(dp, axis=1)
+    rho_safe = np.where(rho > 0, rho, 1.0)
+    n = dp / rho_safe[:, None]
+    H = (P[None] - n[:, :, None] * n[:, None, :]) / rho_safe[:, None, None]
+    return rho - radius, n, H
+
+
+def node_obstacle(nodes: np.ndarray, g: np.ndarray, n: np.ndarray, H: np.ndarray,
+                  stiffness: float, ndof: int):
+    """Penalty residual (ndof,) and tangent triplets of nodes with gaps ``g``.
+
+    Nodes with g ≤ 0 are in contact (touching counts, so a part resting on the obstacle
+    alone keeps a regular tangent): R = k g n, K = k (n nᵀ + g ∇²g).
+    """
+    dim = n.shape[1]
+    R = np.zeros(ndof)
+    active = g <= 0
+    m = int(active.sum())
+    if m == 0:
+        return R, np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0)
+    ga, na, Ha, nodes = g[active], n[active], H[active], nodes[active]
+    R.reshape(-1, dim)[nodes] += stiffness * ga[:, None] * na
+    dofs = nodes[:, None] * dim + np.arange(dim)[None]
+    rows = np.repeat(dofs, dim, axis=1).ravel()
+    cols = np.tile(dofs, (1, dim)).ravel()
+    block = stiffness * (na[:, :, None] * na[:, None, :] + ga[:, None, None] * Ha)
+    return R, rows, cols, block.ravel()
+
+
+# --- the part's boundary ------------------------------------------------------------
+
+def boundary_segments(mesh) -> np.ndarray:
+    """Boundary segments (ns, 2) of a 2D mesh, each oriented with the body on its left.
+
+    Each element's perimeter nodes are taken counter-clockwise (the reference nodes by
+    angle about the reference centroid; an interior node such as quad9's centre is left
+    out) and joined by straight segments; a segment that belongs to one element only is
+    on the boundary. Quadratic edges become two straight segments through the mid-node.
+    """
+    if mesh.dim != 2:
+        raise UserError("self-contact is implemented in 2D only")
+    perim = _perimeter(mesh.family)
+    a = mesh.conn[:, perim]
+    b = np.roll(a, -1, axis=1)
+    seg = np.column_stack([a.ravel(), b.ravel()])
+    key = np.sort(seg, axis=1)
+    _, inverse, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    seg = seg[counts[inverse.ravel()] == 1]
+    # orientation: the element maps the reference counter-clockwise only if det J > 0
+    X = mesh.X
+    e = np.repeat(np.arange(mesh.n_elements), perim.size)[counts[inverse.ravel()] == 1]
+    centre = X[mesh.conn].mean(axis=1)[e]
+    ta = X[seg[:, 1]] - X[seg[:, 0]]
+    wa = centre - X[seg[:, 0]]
+    flip = ta[:, 0] * wa[:, 1] - ta[:, 1] * wa[:, 0] < 0      # centroid on the right
+    seg[flip] = seg[flip][:, ::-1]
+    return np.ascontiguousarray(seg, dtype=np.int64)
+
+
+def bodies(mesh) -> np.ndarray:
+    """The body (connected component of the elements) of every node (nn,), numbered
+    from 0 in node order."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    conn = mesh.conn
+    rows = np.repeat(conn[:, 0], conn.shape[1])
+    graph = coo_matrix((np.ones(rows.size), (rows, conn.ravel())),
+                       shape=(mesh.n_nodes, mesh.n_nodes))
+    return connected_components(graph, directed=False)[1].astype(np.int64)
+
+
+def boundary_node_segments(seg: np.ndarray, n_nodes: int):
+    """Boundary nodes (nb,) and, for each, its two adjacent segments (nb, 2): the one
+    that ends at it and the one that starts at it (a closed boundary has both)."""
+    nodes = np.unique(seg)
+    incoming = np.full(n_nodes, -1, np.int64)
+    outgoing = np.full(n_nodes, -1, np.int64)
+    incoming[seg[:, 1]] = np.arange(seg.shape[0])
+    outgoing[seg[:, 0]] = np.arange(seg.shape[0])
+    return nodes, np.column_stack([incoming[nodes], outgoing[nodes]])
+
+
+# --- node-to-segment self-contact (numba) ---------------------------------------------
+
+#: a node faces a segment when the angle between its outward normal and the segment's is
+#: more than 120° (cos < −0.5): a tip's end face meeting a face it slides along passes,
+#: the face seen through the strip's thickness at right angles does not
+FACING = 0.5
+
+
+@njit(cache=True)
+def _segment_grid(x, seg, cell):
+    """Counting sort of segments by the grid cell of their midpoint: (origin, shape,
+    start (ncell + 1,), order (ns,), cell size). The cell grows (doubles) until there are
+    at most a few cells per segment, so a long thin part cannot ask for a huge grid."""
+    ns = seg.shape[0]
+    lo0, lo1 = np.inf, np.inf
+    hi0, hi1 = -np.inf, -np.inf
+    mid = np.empty((ns, 2))
+    for s in range(ns):
+        for i in range(2):
+            mid[s, i] = 0.5 * (x[seg[s, 0], i] + x[seg[s, 1], i])
+        lo0, lo1 = min(lo0, mid[s, 0]), min(lo1, mid[s, 1])
+        hi0, hi1 = max(hi0, mid[s, 0]), max(hi1, mid[s, 1])
+    n0 = int((hi0 - lo0) / cell) + 1
+    n1 = int((hi1 - lo1) / cell) + 1
+    while n0 * n1 > 4 * ns + 64:
+        cell *= 2.0
+        n0 = int((hi0 - lo0) / cell) + 1
+        n1 = int((hi1 - lo1) / cell) + 1
+    cell_of = np.empty(ns, np.int64)
+    start = np.zeros(n0 * n1 + 1, np.int64)
+    for s in range(ns):
+        c = int((mid[s, 0] - lo0) / cell) + n0 * int((mid[s, 1] - lo1) / cell)
+        cell_of[s] = c
+        start[c + 1] += 1
+    for c in range(n0 * n1):
+        start[c + 1] += start[c]
+    fill = start[:-1].copy()
+    order = np.empty(ns, np.int64)
+    for s in range(ns):
+        order[fill[cell_of[s]]] = s
+        fill[cell_of[s]] += 1
+    return lo0, lo1, n0, n1, start, order, cell
+
+
+@njit(cache=True)
+def _point_segment_distance(p0, p1, a0, a1, b0, b1):
+    t0, t1 = b0 - a0, b1 - a1
+    s = ((p0 - a0) * t0 + (p1 - a1) * t1) / (t0 * t0 + t1 * t1)
+    s = min(max(s, 0.0), 1.0)
+    d0, d1 = p0 - a0 - s * t0, p1 - a1 - s * t1
+    return np.sqrt(d0 * d0 + d1 * d1)
+
+
+@njit(cache=True)
+def _outward(x, seg, s):
+    """Outward unit normal of segment s (the right-hand normal of a → b)."""
+    t0 = x[seg[s, 1], 0] - x[seg[s, 0], 0]
+    t1 = x[seg[s, 1], 1] - x[seg[s, 0], 1]
+    L = np.sqrt(t0 * t0 + t1 * t1)
+    return t1 / L, -t0 / L
+
+
+@njit(cache=True)
+def node_segment_pairs(x, X, body, seg, nodes, adjacent, depth, exclude, pair, gap):
+    """For each boundary node, the segment it penetrates least (``pair``, −1 for none)
+    and the gap (``gap``); the selection rules are in the module docstring."""
+    ns = seg.shape[0]
+    longest = 0.0
+    for s in range(ns):
+        d0 = x[seg[s, 1], 0] - x[seg[s, 0], 0]
+        d1 = x[seg[s, 1], 1] - x[seg[s, 0], 1]
+        longest = max(longest, np.sqrt(d0 * d0 + d1 * d1))
+    cell = 0.5 * longest + depth
+    lo0, lo1, n0, n1, start, order, cell = _segment_grid(x, seg, cell)
+    for k in range(nodes.shape[0]):
+        p = nodes[k]
+        pair[k] = -1
+        gap[k] = 0.0
+        # the node's outward normal: the sum of its adjacent segments' normals
+        m0, m1 = 0.0, 0.0
+        for j in range(2):
+            if adjacent[k, j] >= 0:
+                a0, a1 = _outward(x, seg, adjacent[k, j])
+                m0 += a0
+                m1 += a1
+        mlen = np.sqrt(m0 * m0 + m1 * m1)
+        c0 = int(np.floor((x[p, 0] - lo0) / cell))
+        c1 = int(np.floor((x[p, 1] - lo1) / cell))
+        best = -np.inf
+        for i1 in range(max(c1 - 1, 0), min(c1 + 2, n1)):
+            for i0 in range(max(c0 - 1, 0), min(c0 + 2, n0)):
+                c = i0 + n0 * i1
+                for q in range(start[c], start[c + 1]):
+                    s = order[q]
+                    a, b = seg[s, 0], seg[s, 1]
+                    if a == p or b == p:
+                        continue
+                    t0, t1 = x[b, 0] - x[a, 0], x[b, 1] - x[a, 1]
+                    w0, w1 = x[p, 0] - x[a, 0], x[p, 1] - x[a, 1]
+                    L2 = t0 * t0 + t1 * t1
+                    sp = (w0 * t0 + w1 * t1) / L2
+                    if sp < 0.0 or sp > 1.0:
+                        continue
+                    g = (w0 * t1 - w1 * t0) / np.sqrt(L2)
+                    if g >= 0.0 or g <= -depth or g <= best:
+                        continue
+                    if m0 * t1 - m1 * t0 >= -FACING * mlen * np.sqrt(L2):   # not facing
+                        continue
+                    if body[p] == body[a] and _point_segment_distance(
+                            X[p, 0], X[p, 1], X[a, 0], X[a, 1], X[b, 0], X[b, 1]) < exclude:
+                        continue
+                    best = g
+                    pair[k] = s
+        if pair[k] >= 0:
+            gap[k] = best
+
+
+@njit(cache=True)
+def node_segment_penalty(x, seg, nodes, pair, gap, stiffness, R, rows, cols, vals):
+    """Penalty residual (added into R, (ndof,)) and tangent triplets (36 per pair, filled
+    from the start of rows/cols/vals) of the pairs found by :func:`node_segment_pairs`.
+    Returns the number of triplets written."""
+    grad4 = np.empty(4)
+    H4 = np.empty((4, 4))
+    grad6 = np.empty(6)
+    H6 = np.empty((6, 6))
+    # (w, t) = (p − a, b − a): ∂(w, t)/∂(p, a, b) per node
+    C = np.array([[1.0, 0.0], [-1.0, -1.0], [0.0, 1.0]])
+    dofs = np.empty(6, np.int64)
+    n = 0
+    for k in range(nodes.shape[0]):
+        s = pair[k]
+        if s < 0:
+            continue
+        p, a, b = nodes[k], seg[s, 0], seg[s, 1]
+        w0, w1 = x[p, 0] - x[a, 0], x[p, 1] - x[a, 1]
+        t0, t1 = x[b, 0] - x[a, 0], x[b, 1] - x[a, 1]
+        L = np.sqrt(t0 * t0 + t1 * t1)
+        c = w0 * t1 - w1 * t0
+        g = c / L
+        # ∇g and ∇²g in (w, t): g = c/L, c = w × t, L = |t|
+        gc = (t1, -t0, -w1, w0)
+        gL = (0.0, 0.0, t0 / L, t1 / L)
+        for i in range(4):
+            grad4[i] = gc[i] / L - c * gL[i] / (L * L)
+        for i in range(4):
+            for j in range(4):
+                H4[i, j] = -(gc[i] * gL[j] + gL[i] * gc[j]) / (L * L) \
+                    + 2.0 * c * gL[i] * gL[j] / (L * L * L)
+        H4[0, 3] += 1.0 / L
+        H4[3, 0] += 1.0 / L
+        H4[1, 2] -= 1.0 / L
+        H4[2, 1] -= 1.0 / L
+        for i in range(2):
+            for j in range(2):
+                H4[2 + i, 2 + j] -= c * ((1.0 if i == j else 0.0) - gL[2 + i] * gL[2 + j]) \
+                    / (L * L * L)
+        for I in range(3):
+            for i in range(2):
+                grad6[2 * I + i] = C[I, 0] * grad4[i] + C[I, 1] * grad4[2 + i]
+                for J in range(3):
+                    for j in range(2):
+                        h = 0.0
+                        for u in range(2):
+                            for v in range(2):
+                                h += C[I, u] * C[J, v] * H4[2 * u + i, 2 * v + j]
+                        H6[2 * I + i, 2 * J + j] = h
+        for i in range(2):
+            dofs[i], dofs[2 + i], dofs[4 + i] = 2 * p + i, 2 * a + i, 2 * b + i
+        for i in range(6):
+            R[dofs[i]] += stiffness * g * grad6[i]
+            for j in range(6):
+                rows[n] = dofs[i]
+                cols[n] = dofs[j]
+                vals[n] = stiffness * (grad6[i] * grad6[j] + g * H6[i, j])
+                n += 1
+    return n
+
+
+# --- checking a result ------------------------------------------------------------
+
+def _perimeter(family) -> np.ndarray:
+    """Local indices of an element's perimeter nodes, counter-clockwise."""
+    ref = family.ref_nodes
+    c = ref.mean(axis=0)
+    r = np.linalg.norm(ref - c, axis=1)
+    perim = np.flatnonzero(r > 1e-9 * r.max())
+    return perim[np.argsort(np.arctan2(ref[perim, 1] - c[1], ref[perim, 0] - c[0]))]
+
+
+def interpenetration(mesh, x: np.ndarray, exclude: float) -> float:
+    """The deepest interpenetration (mm) of a deformed 2D part with positions x (nn, 2).
+
+    Independent of the contact search: a boundary node inside a deformed element it does
+    not belong to (crossing-number test on the element's perimeter polygon) is as deep as
+    its distance to the nearest boundary segment of another body or more than
+    ``exclude`` mm from it as printed (its own face does not count). 0 when nothing
+    overlaps.
+    """
+    seg = boundary_segments(mesh)
+    nodes = np.unique(seg)
+    poly = x[mesh.conn[:, _perimeter(mesh.family)]]              # (ne, m, 2)
+    a, b = poly, np.roll(poly, -1, axis=1)
+    p = x[nodes][:, None, None, :]                               # (nb, 1, 1, 2)
+    straddle = (a[None, ..., 1] > p[..., 1]) != (b[None, ..., 1] > p[..., 1])
+    with np.errstate(divide="ignore", invalid="ignore"):
+        cross_x = a[None, ..., 0] + (p[..., 1] - a[None, ..., 1]) * \
+            (b[None, ..., 0] - a[None, ..., 0]) / (b[None, ..., 1] - a[None, ..., 1])
+    inside = np.count_nonzero(straddle & (p[..., 0] < cross_x), axis=2) % 2 == 1
+    own = (mesh.conn[None, :, :] == nodes[:, None, None]).any(axis=2)
+    k_in = np.flatnonzero((inside & ~own).any(axis=1))
+    if k_in.size == 0:
+        return 0.0
+    X = mesh.X
+    xa, xb, Xa, Xb = x[seg[:, 0]], x[seg[:, 1]], X[seg[:, 0]], X[seg[:, 1]]
+
+    def dist(q, s0, s1):
+        t = s1 - s0
+        s = np.clip(np.sum((q - s0) * t, axis=-1) / np.sum(t * t, axis=-1), 0.0, 1.0)
+        return np.linalg.norm(q - s0 - s[..., None] * t, axis=-1)
+
+    body = bodies(mesh)
+    worst = 0.0
+    for k in k_in:
+        far = (dist(X[nodes[k]], Xa, Xb) > exclude) | (body[seg[:, 0]] != body[nodes[k]])
+        if far.any():
+            worst = max(worst, float(dist(x[nodes[k]], xa[far], xb[far]).min()))
+    return worst
