@@ -44,7 +44,7 @@ bench: $(STAMP)
 
 # The diagnosis proved on concealed effects (issue 6): one recording per candidate plus a
 # control, diagnosed blind; prints the confusion table, parameter recovery, RMS before and
-# after and the wall time per diagnosis (figures, not pass/fail; about 30-45 minutes).
+# after and the wall time per diagnosis (figures, not pass/fail; about 15-20 minutes).
 bench-diagnose: $(STAMP)
 	$(PY) bench/diagnose.py --json runs/bench_diagnose.json
 

@@ -20,7 +20,8 @@ candidate                   what it adds (parameters)
                             distance d below the part's bottom face
 ``swelling_anisotropy``     u∞ = u·(1 + 2β) along the print direction, u·(1 − β) across
                             it (same first-order volume swelling; β dimensionless)
-``swelling_scale``          a scale error in the calibrated u∞ (× s)
+``swelling_scale``          a scale error in the calibrated free strain (× s): u∞ of a
+                            hydrogel, c_g of an EAP gel, the u(T) table of a thermo gel
 ``stiffness_scale``         a scale error in the active material's E (× s)
 ==========================  ==============================================================
 """
@@ -47,6 +48,27 @@ def _tables(data: dict, key: str) -> list[dict]:
 def _u_inf(mat: dict) -> np.ndarray:
     u = np.asarray(mat["u_inf"], float).ravel()
     return np.repeat(u, 3) if u.size == 1 else u
+
+
+#: the fields that hold a material's free-strain magnitude, by model: a hydrogel's u∞
+#: (vector or scalar), an EAP gel's gradient swelling factor c_g, a thermo-responsive
+#: gel's strain table [[T, u], ...] (its u column)
+STRAIN_FIELDS = ("u_inf", "c_g", "table")
+
+
+def _strain_field(mat: dict) -> str | None:
+    return next((f for f in STRAIN_FIELDS if f in mat), None)
+
+
+def _scale_strain(mat: dict, factor: float) -> None:
+    """Multiply a material's free strain by ``factor``, whichever field holds it."""
+    f = _strain_field(mat)
+    if f == "u_inf":
+        mat["u_inf"] = (_u_inf(mat) * factor).tolist()
+    elif f == "c_g":
+        mat["c_g"] = float(mat["c_g"]) * factor
+    elif f == "table":
+        mat["table"] = [[float(T), float(u) * factor] for T, u in mat["table"]]
 
 
 def _hydrogels(ctx, data, exponential=True) -> list[str]:
@@ -215,8 +237,8 @@ class SwellingGradient(Candidate):
             return "no layer of an active material"
         for i in ctx.active_layers(ctx.data):
             mat = ctx.data["materials"][ctx.data["geometry"]["layers"][i]["material"]]
-            if "u_inf" not in mat:
-                return "the active material has no u_inf to scale"
+            if _strain_field(mat) not in ("u_inf", "table"):
+                return "the active material has no u_inf or strain table to vary"
         return None
 
     def _mesh_nodes(self, ctx, rows):
@@ -270,7 +292,7 @@ class SwellingGradient(Candidate):
             for k in range(n):
                 eta = (k + 0.5) / n
                 mat = copy.deepcopy(base)
-                mat["u_inf"] = (_u_inf(base) * (1.0 + c * (eta - 0.5))).tolist()
+                _scale_strain(mat, 1.0 + c * (eta - 0.5))
                 mname = f"{layer['material']}__sub{i}_{k}"
                 data["materials"][mname] = mat
                 layers.append({"name": f"{layer['name']}__sub{k}", "thickness":
@@ -389,30 +411,30 @@ class SwellingAnisotropy(Candidate):
 
 class SwellingScale(Candidate):
     name = "swelling_scale"
-    title = "a scale error in the calibrated swelling strain u∞"
-    explanation = ("The calibrated free swelling strain u∞ is off by a factor (a "
-                   "different batch, temperature or solvent): the whole response scales.")
+    title = "a scale error in the calibrated swelling strain (u∞, c_g or u(T))"
+    explanation = ("The calibrated free swelling strain (u∞, an EAP gel's gradient factor "
+                   "c_g, or a thermo gel's u(T)) is off by a factor (a different batch, "
+                   "temperature or solvent): the whole response scales.")
     measurement = ("A free-swelling test of the active material alone measures u∞ "
                    "directly.")
 
     def applies(self, ctx):
-        if not ctx.active or not all("u_inf" in ctx.data["materials"][m] for m in ctx.active):
-            return "no active material with u_inf"
+        if not ctx.active or not all(_strain_field(ctx.data["materials"][m])
+                                     for m in ctx.active):
+            return "no active material with u_inf, c_g or a strain table"
         return None
 
     def parameters(self, ctx):
         return [Parameter("scale", "1", 0.5, 2.0, 1.05, log=True, nominal=1.0,
-                          description="factor on u∞ of the active material")]
+                          description="factor on the active material's free strain")]
 
     def apply(self, data, values, ctx):
         for name in ctx.active_in(data):
-            mat = data["materials"][name]
-            if "u_inf" in mat:
-                mat["u_inf"] = (_u_inf(mat) * values["scale"]).tolist()
+            _scale_strain(data["materials"][name], values["scale"])
         return data
 
     def describe(self, values):
-        return f"u∞ × {values['scale']:.4g}"
+        return f"the free swelling strain × {values['scale']:.4g}"
 
 
 class StiffnessScale(Candidate):

@@ -35,7 +35,7 @@ def setup():
 
 def test_the_library_is_registered_through_the_hook(setup):
     plugins = setup[0]
-    assert plugins.candidates.names() == NAMES
+    assert set(NAMES) <= set(plugins.candidates.names())      # other plugin files add more
     assert "entry point" in plugins.candidates.sources["gravity"]
     for name in NAMES:
         cls = plugins.candidates.get(name)

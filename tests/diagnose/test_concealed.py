@@ -104,7 +104,7 @@ def test_nothing_concealed_means_nothing_significant(run):
     assert not d.noise.significant
     assert abs(d.noise.sigma / NOISE - 1) < 0.2
     assert d.best is None and not any(r.accepted for r in d.ranking)
-    assert all(r.delta_bic < EVIDENCE for r in d.ranking) and len(d.ranking) == 10
+    assert all(r.delta_bic < EVIDENCE for r in d.ranking) and len(d.ranking) >= 10
     assert d.verdict.kind == "nothing_significant"
     assert d.verdict.text.startswith("Nothing significant")
 

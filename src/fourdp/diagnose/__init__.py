@@ -14,8 +14,10 @@ Modules: :mod:`.recording` (read/write recordings), :mod:`.markers` (markers as 
 points), :mod:`.residuals` (simulate at the frames, noise, location), :mod:`.candidates`
 (the plugin base class and the fit), :mod:`.ranking` (information criteria, held-out
 check, combinations, discretisation), :mod:`.diagnosis` (the workflow), :mod:`.report`
-(Markdown and PNG), :mod:`.synthetic` (recordings from a model), :mod:`.command` (the
-``diagnose`` click command, ``diagnose_command``). Candidate physics are plugins
+(Markdown and PNG), :mod:`.synthetic` (recordings from a model, and the concealed-effect
+cases the tests and ``bench/diagnose.py`` share), :mod:`.contour` (diagnosis on traced
+contours: one photo, no marker identity), :mod:`.command` (the ``diagnose`` click command,
+``diagnose_command``). Candidate physics are plugins
 (``fourdp_register_candidates``; the built-ins are in ``plugins/candidates.py``).
 """
 

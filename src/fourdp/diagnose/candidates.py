@@ -108,7 +108,9 @@ class ModelContext:
 
     @property
     def span(self) -> float:
-        return max(self.t_end - max(self.t_start, 0.0), 1e-9)
+        """s from the stimulus onset (t = 0) — or the first frame, if earlier — to the
+        last frame: the time the recorded response had (a single final frame too)."""
+        return max(self.t_end - min(self.t_start, 0.0), 1e-9)
 
     def active_in(self, data: dict) -> list[str]:
         """The active materials of ``data`` — the nominal ones and copies a candidate made

@@ -17,6 +17,10 @@ other explanations fit as well (BIC within 6); ``rivals`` names them and ``sugge
 says which measurement would tell them apart. Register it on a group with
 ``group.add_command(diagnose_command)``.
 
+A traced contour as RECORDING (a Kappa export or an ``x,y`` CSV) is diagnosed by
+:func:`fourdp.diagnose.contour.diagnose_contour` (``--scale``, ``--noise`` = the tracing
+accuracy, ``--line``, ``--keep-length``).
+
 User errors are :class:`fourdp.UserError` (one line, exit 2, through the group).
 """
 
@@ -54,13 +58,26 @@ def _plugins(ctx: click.Context):
 @click.option("--budget", type=click.IntRange(4, 500), default=24, show_default=True,
               help="Simulations per candidate fit.")
 @click.option("--no-figures", is_flag=True, help="Write the Markdown report without PNGs.")
+@click.option("--mesh-correction", is_flag=True,
+              help="Subtract the nominal mesh's own discretisation error (Richardson "
+                   "estimate) from every simulation when it is part of the mismatch.")
+@click.option("--scale", type=float, default=1.0, show_default=True, metavar="MM",
+              help="Contours: mm per image unit of the traced coordinates.")
+@click.option("--line", "line", default="convex", show_default=True,
+              help="Contours: the traced line of the strip (convex, top, bottom, mid or a "
+                   "fraction of the thickness).")
+@click.option("--keep-length", is_flag=True,
+              help="Contours: keep the model's length (default: match the traced length).")
 @click.pass_context
 def diagnose_command(ctx: click.Context, model_file: str, recording_file: str,
                      out_dir: str | None, as_json: bool, candidates: str | None,
                      noise: float | None, no_combine: bool, no_refine: bool, budget: int,
-                     no_figures: bool) -> None:
+                     no_figures: bool, mesh_correction: bool, scale: float, line: str,
+                     keep_length: bool) -> None:
     """Locate the mismatch between a model and a recording, name the physics it left
-    out, fit it and show the fit improve."""
+    out, fit it and show the fit improve. RECORDING may also be a traced contour (a
+    Kappa export or an x,y CSV: one photo, no marker identity; give --noise, the tracing
+    accuracy, and --scale)."""
     from . import diagnose
     from .report import write_report
 
@@ -71,9 +88,14 @@ def diagnose_command(ctx: click.Context, model_file: str, recording_file: str,
         err.print(f"[dim]{time.perf_counter() - t0:6.1f} s[/dim]  {message}", highlight=False)
 
     names = [n.strip() for n in candidates.split(",") if n.strip()] if candidates else None
+    from .contour import is_contour_file
+    if is_contour_file(recording_file):
+        _contour(ctx, model_file, recording_file, out_dir, as_json, names, noise, budget,
+                 scale, line, keep_length, progress)
+        return
     d = diagnose(model_file, recording_file, _plugins(ctx), candidates=names, noise=noise,
                  combine=not no_combine, refine=not no_refine, budget=budget,
-                 progress=progress)
+                 mesh_correction=mesh_correction, progress=progress)
     out = Path(out_dir) if out_dir else Path("runs") / f"diagnose_{d.model_name}"
     report = write_report(d, out, figures=not no_figures)
     if as_json:
@@ -81,6 +103,43 @@ def diagnose_command(ctx: click.Context, model_file: str, recording_file: str,
         click.echo(json.dumps(payload, default=_default))
         return
     _summary(Console(soft_wrap=True), d, report)
+
+
+def _contour(ctx, model_file, contour_file, out_dir, as_json, names, noise, budget, scale,
+             line, keep_length, progress) -> None:
+    """``diagnose`` of a traced contour (:mod:`fourdp.diagnose.contour`)."""
+    from ..contours.io import read_contour
+    from ..contours.simulated import LINES
+    from ..errors import UserError
+    from ..modelfile import read_model_data
+    from .contour import diagnose_contour, write_contour_report
+
+    if noise is None:
+        raise UserError("a contour needs the tracing accuracy: give --noise (in the contour's "
+                        "units after --scale); a smoothed trace's scatter is not its error",
+                        file=contour_file, field="--noise")
+    try:
+        which = float(line)
+    except ValueError:
+        which = line
+    if not (which in LINES or isinstance(which, float) and 0 <= which <= 1):
+        raise UserError(f"unknown line {line!r}; allowed: {', '.join(LINES)} or a fraction "
+                        "in [0, 1]", field="--line")
+    contour = read_contour(contour_file, scale)
+    d = diagnose_contour(read_model_data(model_file), Path(model_file), contour,
+                         _plugins(ctx), sigma=noise, line=which, candidates=names,
+                         budget=budget, length_path=None if keep_length else "geometry.length",
+                         progress=progress)
+    out = Path(out_dir) if out_dir else Path("runs") / f"diagnose_{Path(contour_file).stem}"
+    report = write_contour_report(d, out)
+    if as_json:
+        click.echo(json.dumps(d.to_json() | {"report": str(report)}, default=_default))
+        return
+    con = Console(soft_wrap=True)
+    con.print(d.verdict, highlight=False)
+    con.print(f"RMS distance {d.rms_before:.4g} → {d.rms_after:.4g} (σ = {d.sigma:.4g}); "
+              f"{d.simulations} simulations in {d.wall_time:.1f} s; report: {report}",
+              highlight=False)
 
 
 def _default(o):
@@ -95,6 +154,8 @@ def _summary(con: Console, d, report: Path) -> None:
               highlight=False)
     if d.verdict.suggestion:
         con.print("what would tell them apart:\n" + d.verdict.suggestion, highlight=False)
+    for text in d.verdict.limits:
+        con.print(f"[dim]limit of the data:[/dim] {text}", highlight=False)
     t = Table(title="where and when (nominal model)", title_justify="left")
     for col in ("group", "RMS (mm)", "× noise", "p", ""):
         t.add_column(col)

@@ -17,7 +17,7 @@ from __future__ import annotations
 
 import copy
 import time as _time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
@@ -31,7 +31,7 @@ from .ranking import DISTINGUISH, EVIDENCE, DiscretisationCheck, Ranked, combina
     discretisation_check, heldout_check, heldout_split, judge, mesh_check, nested, rank
 from .recording import Recording, read_recording
 from .residuals import Location, NoiseEstimate, Observations, Simulator, estimate_noise, \
-    lack_of_fit, locate, residual_field, simulation_times
+    lack_of_fit, locate, residual_field, rms, simulation_times
 
 #: held-out checks are run for at most this many of the best candidates
 HELDOUT_LIMIT = 4
@@ -46,6 +46,7 @@ class Verdict:
     distinguishable: bool
     rivals: list[str] = field(default_factory=list)
     suggestion: str = ""
+    limits: list[str] = field(default_factory=list)   # what such data cannot decide
 
 
 @dataclass
@@ -91,6 +92,7 @@ class Diagnosis:
             "lack_of_fit_p": self.noise.p,
             "distinguishable": self.verdict.distinguishable,
             "rivals": self.verdict.rivals, "suggestion": self.verdict.suggestion,
+            "limits": self.verdict.limits,
             "ranking": [self._nominal_row()] + [r.row() for r in self.ranking],
             "skipped": self.skipped,
             "location": self.location.to_dict(),
@@ -136,8 +138,16 @@ def active_materials(spec, t_end: float) -> list[str]:
 def diagnose(model_path: str | Path, recording: str | Path | Recording,
              plugins: Plugins | None = None, *, candidates: list[str] | None = None,
              noise: float | None = None, combine: bool = True, refine: bool = True,
-             budget: int = 24, progress=None) -> Diagnosis:
-    """Diagnose the mismatch between a model file and a recording (see module doc)."""
+             budget: int = 24, mesh_correction: bool = False,
+             progress=None) -> Diagnosis:
+    """Diagnose the mismatch between a model file and a recording (see module doc).
+
+    ``mesh_correction``: when the discretisation check finds that the nominal mesh's own
+    error is part of the mismatch, subtract its Richardson estimate from every later
+    simulation on the checked meshes (defect correction), so that no candidate absorbs
+    it. Right for a real sample (converged physics) when the mesh converges regularly;
+    off by default, since two levels and an assumed order can misjudge a singular
+    problem, and a recording made on the nominal mesh itself has no such error."""
     t_wall = _time.perf_counter()
     say = progress or (lambda message: None)
     plugins = plugins or plugin_manager()
@@ -177,6 +187,24 @@ def diagnose(model_path: str | Path, recording: str | Path | Recording,
                           distinguishable=True)
         return Diagnosis(rec, ctx, est, nominal, where, disc, [], {}, None, None, verdict,
                          sim.simulations, _time.perf_counter() - t_wall, spec.name)
+    own = disc.corrections() if (mesh_correction and disc is not None) else {}
+    n0 = first.model.mesh.X.shape[0]
+    if own and n0 in own and rms(own[n0]) > 0.5 * est.sigma:
+        # the mesh's own error is comparable with the noise: subtract its estimate from
+        # every simulation on the checked meshes, so that no candidate absorbs it
+        say("correcting the simulations for the mesh's own discretisation error")
+        sim.corrections = own
+        first = replace(first, markers=first.markers
+                        + sim.corrections[first.model.mesh.X.shape[0]])
+        r0 = residual_field(rec, first.markers)
+        est = estimate_noise(rec, r0, noise)
+        nominal = nominal_fit(sim, ctx, obs, est.sigma, first)
+        where = locate(rec, r0, first, est.sigma)
+        disc.text += (f"; every simulation on the checked meshes was corrected by the "
+                      f"estimate of its own error at the markers (defect correction; "
+                      f"{rms(own[n0]):.3g} mm RMS on the nominal mesh, against the "
+                      f"{'extrapolated' if disc.order is not None else 'finest'} level), "
+                      f"and the nominal model so corrected leaves RMS {nominal.rms:.3g} mm")
 
     skipped, fits = {}, []
     for cand in chosen:
@@ -241,6 +269,7 @@ def diagnose(model_path: str | Path, recording: str | Path | Recording,
         say(f"refitting {best.name} on a refined mesh")
         mesh = mesh_check(best.fit, ctx, sim, obs, est.sigma)
     verdict = _verdict(best, ranking, nominal, est, disc, ctx, sim, mesh)
+    verdict.limits = data_limits(rec, est, ranking, best)
     after = None
     if best is not None:
         after = locate(rec, residual_field(rec, best.fit.simulated.markers), first, est.sigma)
@@ -357,6 +386,48 @@ def _verdict(best, ranking, nominal, est, disc, ctx, sim, mesh=None) -> Verdict:
             f"): they fit the recording equally well, and which one is right needs another "
             f"measurement (listed under 'what would tell them apart')." + disc_note)
     return Verdict(kind, text, False, names, suggestion)
+
+
+#: candidates whose effect is on the time course (the final state is reached anyway)
+TRANSIENT = ("onset_delay", "viscous_retardation", "second_time_constant")
+
+
+def data_limits(rec: Recording, est: NoiseEstimate, ranking: list[Ranked],
+                best: Ranked | None) -> list[str]:
+    """Plain sentences on what a sparse recording (one frame, few markers, repeated
+    trials) can and cannot decide — empty for a rich one."""
+    out = []
+    cells = rec.n_frames * rec.n_markers * rec.dim
+    fitting = [r.name for r in ranking if r.explains and " + " not in r.name]
+    if rec.n_frames == 1:
+        t = rec.times[0]
+        out.append(f"One frame (t = {t:g} s): the data hold the final state only, no time "
+                   f"course. An effect on the transient (a delayed onset, viscous "
+                   f"retardation, a second time constant) shows only through how far it "
+                   f"leaves the part from its steady state at t = {t:g} s, so it competes "
+                   f"with every effect that scales the final state (a strain scale error, "
+                   f"the stiffness ratio, a compliant clamp, a floor) on equal terms.")
+    if rec.n_markers * rec.dim <= 4:
+        out.append(f"{rec.n_markers} marker(s) × {rec.dim} coordinates = "
+                   f"{rec.n_markers * rec.dim} numbers per frame ({cells} in all, the "
+                   f"trial means): any one-parameter candidate that moves "
+                   f"{'this marker' if rec.n_markers == 1 else 'these markers'} the right way "
+                   f"fits them, so BIC cannot rank such candidates by physics — here "
+                   + (", ".join(fitting) if fitting else "none") + " fit to the noise.")
+        moved = [r.name for r in ranking if r.name in TRANSIENT and r.explains]
+        if moved:
+            out.append("Among them " + ", ".join(moved) + (" acts" if len(moved) == 1 else
+                       " act") + " on the time course only: a "
+                       "recording of the transient (a few frames from the stimulus onset "
+                       "on) would separate them from the final-state explanations.")
+    if rec.n_trials > 1 and "repeated trials" in est.method:
+        out.append(f"The noise level is the scatter of the {rec.n_trials} trials about their "
+                   f"mean (σ = {est.sigma:.3g} mm per coordinate). When the trials are "
+                   f"different samples (parts made alike), that is sample-to-sample "
+                   f"variation, not tracking error: the significance says the mean of the "
+                   f"samples differs from the model by more than their spread explains, and "
+                   f"a fitted parameter describes the average sample.")
+    return out
 
 
 def _pm(v: float, e: float | None, unit: str) -> str:

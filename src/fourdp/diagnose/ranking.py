@@ -54,13 +54,18 @@ def bic(chi2: float, k: int, n: int) -> float:
 def heldout_split(rec: Recording, obs: Observations, distance: np.ndarray) -> np.ndarray:
     """Training mask over ``obs``: even-ranked markers (ordered by distance from the
     constraint) at even-ranked frames; everything else is held out. With one or two
-    frames, all frames train and only markers are held out."""
+    frames, all frames train and only markers are held out; when that holds nothing out
+    (one marker in one or two frames) and there are repeated trials, the odd trials
+    train and the even ones are predicted (another sample of the same part)."""
     rank = np.empty(rec.n_markers, int)
     rank[np.argsort(distance, kind="stable")] = np.arange(rec.n_markers)
     m_train = rank % 2 == 0
     f_train = np.arange(rec.n_frames) % 2 == 0 if rec.n_frames >= 3 else \
         np.ones(rec.n_frames, bool)
-    return m_train[obs.marker] & f_train[obs.frame]
+    train = m_train[obs.marker] & f_train[obs.frame]
+    if train.all() and rec.n_trials > 1:
+        train = obs.trial % 2 == 0
+    return train
 
 
 def heldout_check(fit_: Fit, nominal: Fit, ctx: ModelContext, simulator: Simulator,
@@ -223,6 +228,21 @@ class DiscretisationCheck:
     own_error: float = float("nan")         # mm: RMS error of the nominal mesh's markers
     kind: str = "none"                      # "none" | "dominant" | "contributes"
     text: str = ""
+    converged: np.ndarray | None = None     # Richardson-extrapolated nominal markers
+
+    def corrections(self) -> dict[int, np.ndarray]:
+        """Each checked mesh's own discretisation error at the markers, reference −
+        simulated (mm), keyed by its node count: added to every later simulation on that
+        mesh (defect correction: a candidate that changes the model a little changes its
+        discretisation error less than the error itself). The reference is the
+        Richardson extrapolation when three levels converge with an observed order, else
+        the finest level itself (two levels, or no regular convergence: an assumed order
+        could overshoot)."""
+        if len(self.simulated) < 2:
+            return {}
+        ref = self.converged if self.order is not None and self.converged is not None \
+            else self.simulated[-1].markers
+        return {sim.model.mesh.X.shape[0]: ref - sim.markers for sim in self.simulated}
 
     def assess(self, rec: Recording, obs: Observations, noise: NoiseEstimate) -> None:
         """Score the levels against the recording at noise ``noise`` and decide."""
@@ -244,6 +264,7 @@ class DiscretisationCheck:
             p = self.order if self.order is not None else 2.0
             fine, coarse = self.simulated[-1].markers, self.simulated[-2].markers
             converged = fine + (fine - coarse) / (2.0 ** p - 1.0)
+            self.converged = converged
             self.extrapolated_rms = rms(obs.residual(converged))
             self.extrapolated_p = lack_of_fit(rec, residual_field(rec, converged), noise).p
             self.own_error = rms(self.simulated[0].markers - converged)
@@ -302,9 +323,7 @@ def _discretisation_verdict(check: DiscretisationCheck, noise: NoiseEstimate, n:
     if shrinking and excess[-1] < 0.5 * excess[0]:
         return "contributes", (f"the residual shrinks with refinement ({trail} mm on {meshes} "
                                f"nodes) but not to the noise ({sigma:.3g} mm): the mesh's own "
-                               f"error ({own:.3g} mm) may be part of the mismatch — the "
-                               f"candidates are fitted on the nominal mesh, so their parameters "
-                               f"may absorb it; refine the mesh before trusting their values")
+                               f"error ({own:.3g} mm) is part of the mismatch")
     return "none", (f"refining the mesh does not remove the mismatch ({trail} mm on {meshes} "
                     f"nodes): it is not discretisation error; {own_text}")
 

@@ -198,6 +198,9 @@ def markdown(d, figures: list[str] = ()) -> str:
             [f"- {k}: {v}" for k, v in d.skipped.items()] + [""]
     if d.verdict.suggestion:
         lines += ["## What would tell the explanations apart", "", d.verdict.suggestion, ""]
+    if d.verdict.limits:
+        lines += ["## What these data can and cannot decide", ""] + \
+            [f"- {text}" for text in d.verdict.limits] + [""]
     if figures:
         lines += ["## Figures", ""] + [f"![{name}]({name})" for name in figures] + [""]
     lines += ["---", f"`--json` summary: verdict = {j['verdict']!r}, distinguishable = "

@@ -72,6 +72,10 @@ class Simulator:
         self.failures = 0
         self.wall_time = 0.0
         self._maps: dict = {}
+        #: defect corrections (mm, (frames, markers, dim)) added to the simulated markers
+        #: of a mesh with that many nodes: its own discretisation error, estimated by
+        #: Richardson extrapolation (:meth:`DiscretisationCheck.corrections`)
+        self.corrections: dict[int, np.ndarray] = {}
 
     def build(self, data):
         return build_model(data, self.source, self.plugins)
@@ -104,8 +108,12 @@ class Simulator:
         nodal = result.positions[first:]
         if self.progress is not None:
             self.progress(self.simulations)
-        return Simulated(mmap.positions(nodal), mmap.tangents(nodal, model.mesh.X), nodal,
-                         model, result.stats)
+        markers = mmap.positions(nodal)
+        correction = self.corrections.get(model.mesh.X.shape[0])
+        if correction is not None:
+            markers = markers + correction
+        return Simulated(markers, mmap.tangents(nodal, model.mesh.X), nodal, model,
+                         result.stats)
 
 
 def simulation_times(model, frames: np.ndarray) -> np.ndarray:
@@ -270,9 +278,23 @@ def estimate_noise(rec: Recording, r: np.ndarray, given: float | None = None) ->
     if terms and dof:
         F = ((rss_total - rss_left) / terms) / s2
         p = _p_value(F, terms, ndof)
+    elif method == "given" or "repeated trials" in method:
+        # too few markers for a smooth field (one marker, a single frame): with σ known
+        # independently of the residual (given, or from repeated trials) the test is
+        # whether the trial-mean residual itself differs from zero
+        F, terms = _mean_test(rec, r, s2)
+        p = _p_value(F, terms, ndof) if terms else 1.0
     else:
         F, p = float("nan"), 1.0
     return NoiseEstimate(float(sigma), int(ndof), method, float(F), p, terms, robust)
+
+
+def _mean_test(rec: Recording, r: np.ndarray, s2: float) -> tuple[float, int]:
+    """F = mean over observed cells of (trial-mean residual)² / (σ²/trials per cell), and
+    the number of cells: the lack-of-fit test when no smooth field can be fitted."""
+    mean = np.nanmean(r, axis=0) if rec.n_trials > 1 else r[0]
+    v = mean[np.isfinite(mean)]
+    return (float(np.mean(v * v) / s2), int(v.size)) if v.size else (float("nan"), 0)
 
 
 def _p_value(F: float, terms: int, ndof: int) -> float:
@@ -304,6 +326,11 @@ def lack_of_fit(rec: Recording, r: np.ndarray, noise: NoiseEstimate) -> NoiseEst
     """The lack-of-fit test of another residual (a fitted model's) against a fixed σ."""
     rss_total, rss_left, terms, dof, _ = _smooth_split(rec, r)
     s2 = noise.sigma ** 2 / _trials_per_cell(rec)
+    if not terms and noise.smooth_terms and not dof:
+        F, cells = _mean_test(rec, r, s2)          # as estimate_noise without a smooth fit
+        return NoiseEstimate(noise.sigma, noise.dof, noise.method, F,
+                             _p_value(F, cells, noise.dof) if cells else 1.0, cells,
+                             noise.robust_sigma)
     if not terms:
         return NoiseEstimate(noise.sigma, noise.dof, noise.method)
     F = ((rss_total - rss_left) / terms) / s2
