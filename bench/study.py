@@ -1,5 +1,5 @@
 """Study benchmark: the whole Table 1 study (studies/table1.toml, 6 inverse designs,
-~75 forward simulations at 31 × 9 nodes) serially, in 2 local processes, and on a
+~45 forward simulations at 31 × 9 nodes) serially, in 2 local processes, and on a
 2-worker Dask LocalCluster, with the speed-ups. Goal: the whole study under 10 s with
 2 cores.
 
@@ -55,6 +55,7 @@ def main() -> None:
             results[name] = wall
             if name == "serial":
                 per_case = ds.case_wall_time.values.ravel()
+                per_sims = ds.simulations.values.ravel()
             print(f"{name:24s} {wall:9.2f} {base / wall:8.2f}× {result.simulated:12d} "
                   f"{float(ds.case_wall_time.sum()):14.2f}", flush=True)
     bound = max(per_case.sum() / 2, per_case.max())
@@ -64,8 +65,9 @@ def main() -> None:
     print(f"goal: the whole Table 1 under {GOAL_S:g} s with 2 cores — "
           f"{'met' if best < GOAL_S else 'NOT met'} (best {best:.1f} s); load average "
           f"after: {os.getloadavg()[0]:.2f}")
-    print("(the critical path is the out-of-reach case h = 2 mm, l_c = 20 mm: 30 "
-          "simulations, as bracket_root falls back to bounded_scalar)")
+    longest = int(per_case.argmax())
+    print(f"(the longest case: {dict(spec.cases[longest].coords)}, "
+          f"{int(per_sims[longest])} simulations)")
 
 
 if __name__ == "__main__":
