@@ -8,7 +8,9 @@
 3. Both integrators on a time-scaled Fig. 2(b) — density × 1e6, TPU viscosity 0.1 MPa·s,
    on the paper's own triangles — that explicit RK23 can finish (SPEC §2: at physical
    density it needs microsecond steps): wall times, their ratio, steps, and how far the
-   two tip trajectories are apart (same equations of motion, so they should coincide).
+   two tip trajectories are apart (same equations of motion, so they should coincide),
+   and each one's distance to a tightly converged reference (RK23 at RelTol 1e-6, AbsTol
+   1e-9; checked against the implicit one at rtol 1e-7): which integrator carries the gap.
 
 Run: ``make bench`` (or ``.venv/bin/python bench/forward.py``).
 """
@@ -93,6 +95,19 @@ def main() -> None:
     print(f"  paper / implicit wall-time ratio {tp / ti:.0f}×")
     print(f"  tip trajectories apart: max {gap.max():.3f} mm, final {gap[-1]:.3f} mm "
           f"({100 * gap[-1] / 73.81:.2f}% of the length)")
+    # converged reference: the time error of each integrator at its defaults
+    tight = {"paper RK23, RelTol 1e-6": SolverOptions(integrator="paper", rtol=1e-6, atol=1e-9),
+             "implicit, rtol 1e-7": SolverOptions(integrator="implicit", inertia=True,
+                                                  rtol=1e-7, atol=1e-10)}
+    ref = {k: scaled.simulate(times, o) for k, o in tight.items()}
+    (kr, rr), (ki, rit) = ref.items()
+    apart = lambda a, b: np.linalg.norm(a.positions[:, tip] - b.positions[:, tip], axis=-1)
+    print(f"  converged reference: {kr} ({rr.stats['steps']} steps) vs {ki} "
+          f"({rit.stats['steps']} steps): tips apart max {apart(rr, rit).max():.1e} mm")
+    for label, (_, r) in rows.items():
+        d = apart(r, rr)
+        print(f"  {label:18s} at defaults, to the reference: max {d.max():.2e} mm, "
+              f"final {d[-1]:.2e} mm")
     print(f"  peak memory of this process {peak_rss_mb():.0f} MB")
 
 

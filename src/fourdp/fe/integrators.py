@@ -6,10 +6,12 @@ Two integrators see the same model:
     Variable-step BDF2 (BDF1 on the first step) with Newton on the consistent tangent and
     a sparse LU of the bordered system [[K, A], [Aᵀ, 0]]. Quasi-static (viscosity only,
     the part follows its stimulus) or dynamic (``inertia``: the same difference formula
-    applied to velocity). Large 3D systems keep a factorisation over iterations and steps
-    while it still contracts (modified Newton, :data:`fourdp.fe.linsolve.REUSE`). Steps
-    adapt to a local-error estimate (the distance between the converged solution and its
-    polynomial predictor) and are cut back when Newton fails.
+    applied to velocity, with the paper's lumped mass, so that both integrators solve the
+    same semi-discrete equations). Large 3D systems keep a factorisation over iterations
+    and steps while it still contracts (modified Newton, :data:`fourdp.fe.linsolve.REUSE`).
+    Steps adapt to a local-error estimate (the distance between the converged solution and
+    its polynomial predictor: of u, and with inertia of v too) and are cut back when Newton
+    fails.
     Output times are interpolated with the step's quadratic, so they never limit the step.
 ``paper``
     The paper's eq. 10: lumped mass, Lagrange multipliers with Baumgarte stabilisation
@@ -141,7 +143,10 @@ class _Implicit:
         self.pattern = Pattern(gmap[model.edofs], self.free.size, self.A)
         self.inertia = options.inertia
         if self.inertia:
-            self.M = model.mass_matrix()
+            # the paper's row-sum lumped mass (eq. 10): both integrators then integrate the
+            # same semi-discrete equations; with the consistent mass the time-converged tri3
+            # Fig. 2(b) tips differ by 0.3 mm (bench/forward.py)
+            self.M = model.mass_matrix(lumped=True)
             Mf = sp.coo_matrix(self.M[self.free][:, self.free])
             self.mass_map = self.pattern.map_matrix(sp.coo_matrix(
                 (Mf.data, (self.order[Mf.row], self.order[Mf.col])), shape=Mf.shape))
@@ -325,7 +330,7 @@ def _implicit(model, times, opt, progress, observer=None, schedule=None):
     # history: newest first
     us = [np.zeros(ndof), np.zeros(ndof), np.zeros(ndof)]
     ts = [t0, t0, t0]
-    vs = [np.zeros(ndof), np.zeros(ndof)]
+    vs = [np.zeros(ndof), np.zeros(ndof), np.zeros(ndof)]
     eves = [eve0, eve0.copy()]
     zzs = [st0.zz.copy(), st0.zz.copy()]
     lam = np.zeros(solver.ncon)
@@ -382,6 +387,15 @@ def _implicit(model, times, opt, progress, observer=None, schedule=None):
             c = 2.0 / 11.0 if order == 2 else 0.5
             scale = atol * solver.L + opt.rtol * max(np.max(np.abs(u)), np.max(np.abs(us[0])))
             err = c * np.max(np.abs(u - u_pred)) / scale
+            if v is not None:
+                # with inertia the state is (u, v): control the velocity's error too (on
+                # u alone, tri3 Fig. 2(b) time-scaled drifts 0.85 mm from the converged
+                # tips at the default tolerances, lightly damped errors accumulating)
+                v_pred = vs[0] + (vs[0] - vs[1]) * dt / (ts[0] - ts[1]) if n_acc == 1 \
+                    else _quadratic(ts, vs, t + dt)
+                scale_v = atol * solver.L / span + opt.rtol * max(np.max(np.abs(v)),
+                                                                  np.max(np.abs(vs[0])))
+                err = max(err, c * np.max(np.abs(v - v_pred)) / scale_v)
         else:
             err = 0.0
         if err > 1.0 and schedule is None:
@@ -404,7 +418,7 @@ def _implicit(model, times, opt, progress, observer=None, schedule=None):
         eves = [eve, eves[0]]
         zzs = [zz, zzs[0]]
         if v is not None:
-            vs = [v, vs[0]]
+            vs = [v, vs[0], vs[1]]
         lam = lam_new
         dt_prev = dt
         t = t_new
