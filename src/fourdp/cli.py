@@ -214,19 +214,25 @@ EXIT_OUT_OF_REACH = 4
 
 
 def _design_table(spec, rows) -> Table:
-    table = Table(title=f"{spec.name}: {spec.metric_name} → {spec.target:g} "
-                        f"{type(spec.metric).unit} ({spec.optimizer_name})")
+    """One row per evaluation, one column per metric (objectives, then constraints)."""
+    from .design.record import metric_names
+    goals = ", ".join(f"{o.name} → {o.target:g} {type(o.metric).unit}".rstrip()
+                      for o in spec.objectives)
+    table = Table(title=f"{spec.name}: {goals} ({spec.optimizer_name})")
     table.add_column("it", justify="right")
     for v in spec.variables:
         table.add_column(f"{v.name} ({v.unit})" if v.unit else v.name, justify="right")
-    table.add_column(f"{spec.metric_name}", justify="right")
+    for name, metric in zip(metric_names(spec), spec.metrics):
+        unit = type(metric).unit
+        table.add_column(f"{name} ({unit})" if unit else name, justify="right")
     table.add_column("J", justify="right")
     table.add_column("steps", justify="right")
     table.add_column("s", justify="right")
     for ev in rows[-25:]:
-        table.add_row(str(ev.iteration), *[f"{x:.6g}" for x in ev.x], f"{ev.metric:.6g}",
-                      f"{ev.objective:.3e}", str(ev.stats.get("steps", "")),
-                      f"{ev.wall_time_s:.2f}")
+        metrics = ev.metrics if ev.metrics is not None else [ev.metric]
+        table.add_row(str(ev.iteration), *[f"{x:.6g}" for x in ev.x],
+                      *[f"{m:.6g}" for m in metrics], f"{ev.objective:.3e}",
+                      str(ev.stats.get("steps", "")), f"{ev.wall_time_s:.2f}")
     return table
 
 
@@ -296,9 +302,11 @@ def design(app: App, design_file: str, as_json: bool, output: str | None,
         out = app.out()
         values = ", ".join(f"{v.name} = {x:.6g} {v.unit}".rstrip() for v, x in
                            zip(spec.variables, outcome.x))
-        out.print(f"optimum {values}: {spec.metric_name} = {outcome.metric:.6g} "
-                  f"{type(spec.metric).unit} (target {spec.target:g}) after "
-                  f"{outcome.simulations} simulations, {outcome.wall_time_s:.1f} s")
+        best = outcome.best.metrics if outcome.best.metrics is not None else [outcome.metric]
+        got = ", ".join(f"{o.name} = {m:.6g} {type(o.metric).unit} (target {o.target:g})"
+                        for o, m in zip(spec.objectives, best))
+        out.print(f"optimum {values}: {got} after {outcome.simulations} simulations, "
+                  f"{outcome.wall_time_s:.1f} s")
         out.print(f"record written to {record_path}")
     if not outcome.reached:
         click.echo(f"error: {outcome.message}", err=True)

@@ -126,7 +126,7 @@ def test_record_file(runs):
     n = out.simulations
     n_el = ((NODES[0] - 1) // 2) * ((NODES[1] - 1) // 2)          # quad9 elements
     assert dict(ds.sizes) == {"iteration": n, "variable": 1, "node": NODES[0] * NODES[1],
-                              "axis": 2, "element": n_el, "local_node": 9}
+                              "axis": 2, "element": n_el, "local_node": 9, "quantity": 1}
     assert ds["design_value"].dims == ("iteration", "variable")
     assert ds["final_position"].dims == ("iteration", "node", "axis")
     assert ds["metric"].dims == ("iteration",)
@@ -138,6 +138,8 @@ def test_record_file(runs):
     hist = out.problem.history
     assert ds["design_value"].values[:, 0] == pytest.approx([e.x[0] for e in hist])
     assert ds["metric"].values == pytest.approx([e.metric for e in hist])
+    np.testing.assert_array_equal(ds["metrics"].sel(quantity="chord_length"), ds["metric"])
+    assert ds["metrics"].attrs["units"] == "mm" and "metric_jacobian" not in ds  # no gradients
     assert ds["objective"].values == pytest.approx([e.objective for e in hist])
     assert ds["final_position"].values[-1] == pytest.approx(hist[-1].positions)
     # each row's as-printed strip is that row's design: its length is the design value

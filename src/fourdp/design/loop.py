@@ -43,6 +43,8 @@ class DesignOutcome:
         return {"optimum": float(self.x[0]) if len(self.x) == 1 else [float(v) for v in self.x],
                 "variables": [v.path for v in spec.variables],
                 "metric": self.metric, "metric_name": spec.metric_name,
+                "metrics": dict(zip(record.metric_names(spec), map(float, self.best.metrics)))
+                if self.best.metrics is not None else {spec.metric_name: self.metric},
                 "unit": type(spec.metric).unit, "target": self.target,
                 "simulations": self.simulations, "converged": bool(self.converged and self.reached),
                 "reached": bool(self.reached), "message": self.message,

@@ -160,13 +160,31 @@ class DesignProblem:
         """Evaluations made earlier (a study resumed after a crash): when the optimiser asks
         for one of these points, the recorded result is used instead of simulating, and it
         enters the history (and ``on_evaluation``) as if just made, marked ``replayed``. A
-        deterministic optimiser then retraces its earlier path without re-simulating."""
+        deterministic optimiser then retraces its earlier path without re-simulating. A
+        request with ``gradient`` takes only a record with the jacobian; a point recorded
+        twice (without, then with it) replays in that order."""
         n_metrics = self.targets.size + len(self.constraints)
         for ev in evaluations:
             if n_metrics > 1 and (ev.metrics is None or len(ev.metrics) != n_metrics):
                 continue         # a record of the first metric only cannot stand for all
             x = np.atleast_1d(np.asarray(ev.x, float))
-            self._seeded[tuple(np.round(x, 12))] = ev
+            self._seeded.setdefault(tuple(np.round(x, 12)), []).append(ev)
+
+    def _replay(self, key, x, gradient: bool) -> Evaluation | None:
+        """The first seeded record at ``key`` that answers the request, as a new evaluation
+        computed from its recorded outputs exactly as from a simulation's."""
+        seeds = self._seeded.get(key, [])
+        k = next((k for k, ev in enumerate(seeds) if not gradient or ev.jacobian is not None),
+                 None)
+        if k is None:
+            return None
+        ev = seeds.pop(k)
+        if not seeds:
+            del self._seeded[key]
+        metrics = ev.metrics if ev.metrics is not None else [ev.metric]
+        out = Simulated(np.asarray(metrics, float), ev.signed, ev.positions, ev.stats,
+                        ev.jacobian, ev.as_printed, ev.residuals, ev.residual_jacobian)
+        return dataclasses.replace(self._evaluation(x, out, ev.wall_time_s), replayed=True)
 
     def evaluate(self, x, gradient: bool = False) -> Evaluation:
         """The evaluation at x — from the cache, a seeded record, or a new simulation (with
@@ -176,12 +194,8 @@ class DesignProblem:
         cached = self._cache.get(key)
         if cached is not None and (not gradient or cached.jacobian is not None):
             return cached
-        seeded = None if gradient else self._seeded.pop(key, None)
-        if seeded is not None:
-            metrics = seeded.metrics if seeded.metrics is not None else [seeded.metric]
-            ev = dataclasses.replace(seeded, x=x.copy(), iteration=len(self.history),
-                                     objective=self.objective_of(metrics), replayed=True)
-        else:
+        ev = self._replay(key, x, gradient)
+        if ev is None:
             t0 = time.perf_counter()
             out = self.simulate(x, gradient=True) if gradient else self.simulate(x)
             ev = self._evaluation(x, out, time.perf_counter() - t0)
@@ -200,7 +214,8 @@ class DesignProblem:
         if out.jacobian is not None:
             n = self.targets.size
             r = (metrics[:n] - self.targets) / self.scales
-            ev.gradient = 2.0 * (r / self.scales) @ np.asarray(out.jacobian)[:n]
+            ev.jacobian = np.asarray(out.jacobian, float)
+            ev.gradient = 2.0 * (r / self.scales) @ ev.jacobian[:n]
         return ev
 
     def _add(self, key, ev: Evaluation) -> Evaluation:

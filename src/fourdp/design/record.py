@@ -3,6 +3,13 @@
 Written with h5py (resizable datasets, one row per evaluation, ``flush`` after each so
 a crash loses nothing), read back with :func:`open_design` as an xarray Dataset with dims
 (iteration, variable, node, axis); names and units come from :mod:`fourdp.schema`.
+
+Beside the first metric, every row keeps the full vector of metrics (objectives, then
+constraints; dim ``quantity``) and, for an evaluation with sensitivities, d(metrics)/dx,
+dJ/dx and the least-squares residuals with their jacobian — what a resumed gradient or
+multi-objective design needs to replay an evaluation instead of simulating it again.
+Those rows appear with the first evaluation that has them (earlier rows NaN); records
+written before they existed simply lack them.
 """
 
 from __future__ import annotations
@@ -20,6 +27,50 @@ from .problem import variable_names
 
 _ROWS = ("design_value", "metric", "objective", "wall_time", "steps", "newton_iterations",
          "final_position", "as_printed_position")
+
+#: rows a record holds only when an evaluation has them: the
+#: :class:`~fourdp.design.problem.Evaluation` attribute → record name, and each row's dims
+#: and long name (its units depend on the design's metrics and variables: :func:`row_attrs`)
+OPTIONAL_ROWS = {"metrics": "metrics", "jacobian": "metric_jacobian",
+                 "gradient": "objective_gradient", "residuals": "residuals",
+                 "residual_jacobian": "residual_jacobian"}
+VARIABLES = {
+    "metrics": (("iteration", "quantity"),
+                "every metric of the design: the objectives', then the constraints'"),
+    "metric_jacobian": (("iteration", "quantity", "variable"),
+                        "d(metric)/d(design variable) from the direct sensitivities"),
+    "objective_gradient": (("iteration", "variable"),
+                           "dJ/d(design variable) from the direct sensitivities"),
+    "residuals": (("iteration", "residual"),
+                  "the objectives as residuals r with sum r^2 = J: (D - T)/s, or a metric's "
+                  "own residuals / s when its target is 0"),
+    "residual_jacobian": (("iteration", "residual", "variable"),
+                          "dr/d(design variable) from the direct sensitivities"),
+}
+
+
+def row_dims(name: str) -> tuple[str, ...]:
+    return VARIABLES[name][0] if name in VARIABLES else schema.dims(name)
+
+
+def row_attrs(name: str, metric_units: list[str], variable_units: list[str]) -> dict:
+    """Units and long name of a row, from the design's metric and variable units: one
+    unit when every entry has the same, else a JSON list (of lists for a jacobian)."""
+    if name not in VARIABLES:
+        return schema.attrs(name)
+    J = f"{metric_units[0]}^2" if len(metric_units) == 1 and metric_units[0] else "1"
+    units = {"metrics": metric_units,
+             "metric_jacobian": [[_per(m, v) for v in variable_units] for m in metric_units],
+             "objective_gradient": [_per(J, v) for v in variable_units],
+             "residuals": ["1"],
+             "residual_jacobian": [_per("1", v) for v in variable_units]}[name]
+    flat = [str(u) for u in np.ravel(np.array(units, dtype=object))]
+    one = len(set(flat)) == 1
+    return {"units": flat[0] if one else json.dumps(units), "long_name": VARIABLES[name][1]}
+
+
+def _per(a: str, b: str) -> str:
+    return a if not b else f"{a or '1'}/{b}"
 
 
 class IterationLog:
@@ -45,29 +96,53 @@ class IterationLog:
                "wall_time": ev.wall_time_s, "steps": ev.stats.get("steps", 0),
                "newton_iterations": ev.stats.get("newton_iterations", 0),
                "final_position": ev.positions, "as_printed_position": as_printed}
-        n = self.count
-        for name, value in row.items():
-            d = self.group[name]
-            d.resize(n + 1, axis=0)
-            d[n] = value
-        self.group.file.flush()
+        row.update({name: getattr(ev, attr) for attr, name in OPTIONAL_ROWS.items()
+                    if getattr(ev, attr) is not None})
+        self.extend({name: [value] for name, value in row.items()})
 
     def extend(self, rows: dict[str, np.ndarray]) -> None:
         """Append a block of rows at once: ``rows[name]`` has one entry per evaluation for
-        every name of the log (a study record writes a whole case this way)."""
+        every name of the log, and for the optional rows it has (a study record writes a
+        whole case this way); an optional row missing here is NaN."""
         n, k = self.count, len(rows["metric"])
-        for name in _ROWS:
+        for name in _ROWS + tuple(OPTIONAL_ROWS.values()):
+            if name not in self.group and name in rows:
+                shape = np.shape(rows[name])[1:]
+                d = self.group.create_dataset(name, shape=(n,) + shape, dtype="f8",
+                                              maxshape=(None,) + shape, chunks=(1,) + shape,
+                                              fillvalue=np.nan)
+                d.attrs.update(self._attrs(name))
+            if name not in self.group:
+                continue
             d = self.group[name]
             d.resize(n + k, axis=0)
             if k:
-                d[n:] = np.asarray(rows[name], float).reshape((k,) + d.shape[1:])
+                d[n:] = np.asarray(rows[name], float).reshape((k,) + d.shape[1:]) \
+                    if name in rows else np.nan
         self.group.file.flush()
+
+    def _attrs(self, name: str) -> dict:
+        a = self.group.attrs
+        return row_attrs(name, json.loads(a.get("metric_units", "[]")) or
+                         [a.get("metric_unit", "")], json.loads(a.get("variable_units", "[]")))
+
+
+def metric_names(spec) -> list[str]:
+    """Names of the ``quantity`` coordinate: the objectives' metrics, then the
+    constraints', numbered where one metric appears twice."""
+    names = [o.name for o in spec.objectives] + [c.name for c in spec.constraints]
+    return [n if names.count(n) == 1 else f"{n}[{names[:i].count(n)}]"
+            for i, n in enumerate(names)]
 
 
 def header_attrs(spec) -> dict:
     """The attributes :func:`write_header` writes (a study stores them per case)."""
     from .. import __version__
     return {
+        "metric_names": json.dumps(metric_names(spec)),
+        "metric_units": json.dumps([type(m).unit for m in spec.metrics]),
+        "metric_roles": json.dumps(["objective"] * len(spec.objectives)
+                                   + ["constraint"] * len(spec.constraints)),
         "name": spec.name, "metric_name": spec.metric_name,
         "metric_unit": type(spec.metric).unit, "target": spec.target,
         "tolerance": spec.tolerance, "optimizer": spec.optimizer_name,
@@ -110,6 +185,10 @@ def read_iterations(group: h5py.Group) -> xr.Dataset:
         if name == "metric":
             a["units"] = attrs.get("metric_unit", "")
         data[name] = xr.Variable(schema.dims(name), group[name][()], attrs=a)
+    for name in OPTIONAL_ROWS.values():
+        if name in group:
+            data[name] = xr.Variable(row_dims(name), group[name][()],
+                                     attrs=dict(group[name].attrs))
     if "connectivity" in group:
         data["connectivity"] = xr.Variable(schema.dims("connectivity"),
                                            group["connectivity"][()],
@@ -119,8 +198,21 @@ def read_iterations(group: h5py.Group) -> xr.Dataset:
                                       attrs={"paths": attrs["variables"],
                                              "units": attrs["variable_units"]}),
               "axis": list(schema.AXIS_NAMES[:dim])}
+    if "metrics" in group:
+        coords.update(quantity_coords(attrs, group["metrics"].shape[1]))
     ds = xr.Dataset(data, coords=coords, attrs=attrs)
     return ds.assign_coords(iteration=np.arange(ds.sizes["iteration"]))
+
+
+def quantity_coords(header: dict, n: int) -> dict:
+    """The ``quantity`` coordinate (metric names, with their role and unit) of ``n``
+    metrics; numbered when the header does not name them."""
+    names = json.loads(header.get("metric_names", "[]"))
+    if len(names) != n:
+        return {"quantity": [f"m{i}" for i in range(n)]}
+    return {"quantity": names,
+            "quantity_role": ("quantity", json.loads(header["metric_roles"])),
+            "quantity_unit": ("quantity", json.loads(header["metric_units"]))}
 
 
 def open_design(path: str | Path) -> xr.Dataset:

@@ -58,7 +58,8 @@ from ..errors import SolverError, UserError
 from ..modelfile import build_model, read_model_data
 from ..plugins import plugin_manager
 from .candidates import Fit, ModelContext, fit, nominal_fit
-from .ranking import DISTINGUISH, EVIDENCE, Ranked, heldout_check, heldout_split, judge, \
+from .ranking import DISTINGUISH, EVIDENCE, BeforeAfter, Ranked, heldout_check, \
+    heldout_split, judge, \
     nested, rank
 from .recording import Recording
 from .residuals import ALPHA, Group, NoiseEstimate, _group, estimate_noise, rms
@@ -430,7 +431,7 @@ def curvature_analysis(sim_nominal: ContourSimulated, sim_best: ContourSimulated
 # --- the contour diagnosis ----------------------------------------------------------------
 
 @dataclass
-class ContourDiagnosis:
+class ContourDiagnosis(BeforeAfter):
     name: str
     contour: Contour
     recording: Recording
@@ -450,14 +451,6 @@ class ContourDiagnosis:
     wall_time: float
     thickness: float
     data: dict
-
-    @property
-    def rms_before(self) -> float:
-        return self.nominal.rms
-
-    @property
-    def rms_after(self) -> float:
-        return self.best.fit.rms if self.best is not None else self.nominal.rms
 
     def to_json(self) -> dict:
         from .diagnosis import _plain

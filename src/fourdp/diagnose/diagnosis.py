@@ -27,8 +27,9 @@ from ..modelfile import build_model, read_model_data
 from ..plugins import Plugins, plugin_manager
 from .candidates import Candidate, Fit, ModelContext, fit, nominal_fit
 from .markers import map_markers
-from .ranking import DISTINGUISH, EVIDENCE, DiscretisationCheck, Ranked, combinations, \
-    discretisation_check, heldout_check, heldout_split, judge, mesh_check, nested, rank
+from .ranking import DISTINGUISH, EVIDENCE, BeforeAfter, DiscretisationCheck, Ranked, \
+    combinations, discretisation_check, heldout_check, heldout_split, judge, mesh_check, \
+    nested, rank
 from .recording import Recording, read_recording
 from .residuals import Location, NoiseEstimate, Observations, Simulator, estimate_noise, \
     lack_of_fit, locate, residual_field, rms, simulation_times
@@ -50,7 +51,7 @@ class Verdict:
 
 
 @dataclass
-class Diagnosis:
+class Diagnosis(BeforeAfter):
     recording: Recording
     ctx: ModelContext
     noise: NoiseEstimate
@@ -66,14 +67,6 @@ class Diagnosis:
     wall_time: float
     model_name: str = ""
     mesh: dict | None = None            # the best explanation refitted on a refined mesh
-
-    @property
-    def rms_before(self) -> float:
-        return self.nominal.rms
-
-    @property
-    def rms_after(self) -> float:
-        return self.best.fit.rms if self.best is not None else self.nominal.rms
 
     def to_json(self) -> dict:
         """Plain JSON types only; non-finite numbers become None."""

@@ -355,3 +355,16 @@ def mesh_check(best: Fit, ctx: ModelContext, simulator: Simulator, obs: Observat
     return {"nodes": list(fine["mesh"]["nodes"]), "values": refit.values,
             "errors": refit.errors, "rms_mm": refit.rms, "simulations": refit.simulations,
             "converged": bool(all(moved.values()))}
+
+
+class BeforeAfter:
+    """What every diagnosis report quotes, marker or contour: the RMS residual of the
+    nominal model (``self.nominal``) and of the best explanation (``self.best``)."""
+
+    @property
+    def rms_before(self) -> float:
+        return self.nominal.rms
+
+    @property
+    def rms_after(self) -> float:
+        return self.best.fit.rms if self.best is not None else self.nominal.rms

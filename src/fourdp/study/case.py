@@ -7,7 +7,9 @@ into the journal as they are)::
     {"t": "start",  "case": key, "time", "pid", "host"}
     {"t": "eval",   "case": key, "i", "x", "metric", "signed", "objective", "wall_time",
                     "steps", "newton_iterations", "final_position", "as_printed_position",
-                    "replayed", "time"}
+                    "replayed", "time", "metrics",
+                    and from a sensitivity run "jacobian", "gradient", "residuals",
+                    "residual_jacobian" (see fourdp.design.record.OPTIONAL_ROWS)}
     {"t": "done",   "case": key, "outcome": {…fourdp.design.record.outcome_attrs}, …}
     {"t": "failed", "case": key, "failure": "out_of_reach" | "solver" | "error", "reason",
                     "outcome" (out of reach: the closest design), "traceback" (error)}
@@ -31,7 +33,7 @@ import numpy as np
 
 from ..design.loop import run_design
 from ..design.problem import Evaluation
-from ..design.record import outcome_attrs
+from ..design.record import OPTIONAL_ROWS, outcome_attrs
 from ..errors import SolverError, UserError
 from ..plugins import Plugins, plugin_manager
 from .studyfile import CaseTask
@@ -48,14 +50,22 @@ def worker_plugins(plugin_dirs: tuple = ()) -> Plugins:
 
 
 def _seeded(rec: dict) -> Evaluation:
+    """A journaled evaluation as the design problem replays it (a record written before
+    the metric vector and sensitivities were journaled has the first metric only)."""
+    extra = {attr: np.asarray(rec[attr], float) for attr in OPTIONAL_ROWS if attr in rec}
     return Evaluation(np.asarray(rec["x"], float), rec["metric"], rec["signed"],
                       rec["objective"], np.asarray(rec["final_position"], float),
                       {"steps": rec["steps"], "newton_iterations": rec["newton_iterations"]},
-                      rec["wall_time"], as_printed=np.asarray(rec["as_printed_position"], float))
+                      rec["wall_time"], as_printed=np.asarray(rec["as_printed_position"], float),
+                      **extra)
 
 
 def eval_record(key: str, ev: Evaluation, history: dict | None = None) -> dict:
-    """The journal record of one evaluation; ``history`` adds every output time."""
+    """The journal record of one evaluation — everything a replay needs to stand for the
+    simulation: the metric vector and, when computed, the sensitivities; ``history`` adds
+    every output time."""
+    extra = {attr: np.asarray(getattr(ev, attr), float).tolist() for attr in OPTIONAL_ROWS
+             if getattr(ev, attr) is not None}
     return {"t": "eval", "case": key, "i": ev.iteration, "x": [float(v) for v in ev.x],
             "metric": float(ev.metric), "signed": float(ev.signed),
             "objective": float(ev.objective), "wall_time": float(ev.wall_time_s),
@@ -63,7 +73,7 @@ def eval_record(key: str, ev: Evaluation, history: dict | None = None) -> dict:
             "newton_iterations": int(ev.stats.get("newton_iterations", 0)),
             "final_position": np.asarray(ev.positions, float).tolist(),
             "as_printed_position": np.asarray(ev.as_printed, float).tolist(),
-            "replayed": bool(ev.replayed), "time": time.time(), **(history or {})}
+            "replayed": bool(ev.replayed), "time": time.time(), **extra, **(history or {})}
 
 
 def _history(ev: Evaluation, recorded: list[dict]) -> dict:

@@ -18,7 +18,9 @@ last whole frame before appending again. So a record is either entirely there or
 all, and nothing after a bad frame is trusted. Floats go through JSON's ``repr``, which
 round-trips float64 exactly — a replayed evaluation is bit-identical to the simulated one.
 
-Evaluation records carry their index ``i`` in the case's history; one whose index is
+Evaluation records carry everything a replay needs to stand for the simulation (every
+metric and, from a sensitivity run, the jacobians: :mod:`fourdp.study.case`) and their
+index ``i`` in the case's history; one whose index is
 below the number already recorded replaces the history from there on (a resumed
 optimiser that took another path), so the log always reads as one history.
 

@@ -11,8 +11,9 @@ Layout (h5py; every dataset carries ``units`` and ``long_name`` from
     /cases/<key>/         one case = one design record (fourdp.design.record): the design's
                           header attrs, one row per evaluation (design_value, metric,
                           objective, wall_time, steps, newton_iterations, final_position,
-                          as_printed_position, signed_metric), connectivity, the outcome
-                          attrs, and status / failure / reason / coords / label
+                          as_printed_position, signed_metric; every metric, and from a
+                          sensitivity run the jacobians: see fourdp.design.record), the
+                          connectivity, the outcome attrs, status / failure / reason / coords
 
 The file is written whole, atomically (temp file + ``os.replace``), from the run journal
 (:mod:`fourdp.study.journal`): during a run every couple of seconds (less often for a big
@@ -21,7 +22,8 @@ for any reason. A reader therefore never sees a half-written file; while a journ
 :func:`load` reads the journal instead, which is never behind.
 
 :func:`open_study` returns one :class:`xarray.Dataset` whose dims are the sweep axes
-(coordinates: their values), then ``iteration``, ``variable``, ``node``, ``axis``:
+(coordinates: their values), then ``iteration``, ``variable``, ``node``, ``axis`` (and
+``quantity``, ``residual`` for the metric vector and the jacobians):
 
     >>> ds = fourdp.open_study("runs/table1.h5")               # doctest: +SKIP
     >>> ds.sel(h=2, target=10).optimum   # one case   # doctest: +SKIP
@@ -43,7 +45,8 @@ import numpy as np
 import xarray as xr
 
 from .. import schema
-from ..design.record import _ROWS, IterationLog
+from ..design.record import (_ROWS, OPTIONAL_ROWS, IterationLog, quantity_coords,
+                             row_attrs, row_dims)
 from ..errors import UserError
 from .journal import RunJournal, _fsync_dir
 from .sweep import Axis
@@ -112,6 +115,13 @@ class CaseRecord:
             shape = shapes.get(name, ())
             out[name] = np.array([r[src] for r in self.rows], float).reshape(
                 (len(self.rows),) + shape)
+        for src, name in OPTIONAL_ROWS.items():    # NaN where an evaluation lacks one
+            have = [r[src] for r in self.rows if src in r]
+            if have:
+                out[name] = np.full((len(self.rows),) + np.shape(have[0]), np.nan)
+                for i, r in enumerate(self.rows):
+                    if src in r:
+                        out[name][i] = r[src]
         if any("times" in r for r in self.rows):       # histories = true
             n, nt = len(self.rows), max(len(r.get("times", ())) for r in self.rows)
             out["history_time"] = np.full((n, nt), np.nan)
@@ -273,12 +283,15 @@ def _read_case(g: h5py.Group, case: CaseRecord) -> None:
     case.starts = int(a.get("starts", 0))
     case.inputs = json.loads(a.get("inputs", "{}"))
     arrays = {name: g[name][()] for name in _COLUMNS}
+    optional = {src: g[name][()] for src, name in OPTIONAL_ROWS.items() if name in g}
     n = arrays["metric"].shape[0]
     for i in range(n):
         rec = {"t": "eval", "i": i}
         for src, name in _ROW_FIELDS.items():
             v = arrays[name][i]
             rec[src] = v.tolist() if np.ndim(v) else float(v)
+        rec.update({src: v[i].tolist() for src, v in optional.items()
+                    if not np.isnan(v[i]).all()})
         if "history_time" in g:
             t = g["history_time"][i]
             keep = ~np.isnan(t)
@@ -361,6 +374,10 @@ def to_dataset(record: StudyRecord) -> xr.Dataset:
               "as_printed_position": (n_nodes, dim)}
     rows = {name: full((n_iter,) + shapes.get(name, ())) for name in _COLUMNS}
     all_cols = {c.key: c.columns() for c in record.cases}
+    for name in OPTIONAL_ROWS.values():     # the metric vector, jacobians: padded to the largest
+        have = [cols[name].shape[1:] for cols in all_cols.values() if name in cols]
+        if have:
+            rows[name] = full((n_iter,) + tuple(np.max(have, axis=0)))
     n_time = max([cols["history_time"].shape[1] for cols in all_cols.values()
                   if "history_time" in cols] + [0])
     if n_time:
@@ -401,9 +418,11 @@ def to_dataset(record: StudyRecord) -> xr.Dataset:
     for name, values in per_case.items():
         d = schema.dims(name)
         data[name] = xr.Variable(dims + d, values, attrs=_attrs(name, metric_unit, var_units))
+    metric_units = json.loads(first.get("metric_units", "[]")) or [metric_unit]
     for name, values in rows.items():
-        data[name] = xr.Variable(dims + schema.dims(name), values,
-                                 attrs=_attrs(name, metric_unit, var_units))
+        a = row_attrs(name, metric_units, var_units) if name in OPTIONAL_ROWS.values() \
+            else _attrs(name, metric_unit, var_units)
+        data[name] = xr.Variable(dims + row_dims(name), values, attrs=a)
     data["connectivity"] = xr.Variable(dims + schema.dims("connectivity"), connectivity,
                                        attrs=schema.attrs("connectivity"))
     coords = {}
@@ -416,6 +435,11 @@ def to_dataset(record: StudyRecord) -> xr.Dataset:
     coords["variable"] = xr.Variable(("variable",), np.array(var_names, dtype=object), attrs={
         "paths": first["variables"], "units": first["variable_units"]})
     coords["axis"] = np.array(list(schema.AXIS_NAMES[:dim]), dtype=object)
+    if "metrics" in rows:
+        n_q = rows["metrics"].shape[-1]
+        same = all(c.info["header"].get("metric_names") == first.get("metric_names")
+                   for c in record.cases)
+        coords.update(quantity_coords(first if same else {}, n_q))
     counts = record.counts()
     attrs = {
         "title": f"fourdp design study {m['name']}", "name": m["name"],
