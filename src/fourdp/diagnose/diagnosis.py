@@ -36,6 +36,7 @@ from .residuals import Location, NoiseEstimate, Observations, Simulator, estimat
 
 #: held-out checks are run for at most this many of the best candidates
 HELDOUT_LIMIT = 4
+MESH_TO_NOISE = 1.2     # RMS/σ of a refitted single explanation that needs no partner
 
 
 @dataclass
@@ -227,6 +228,14 @@ def diagnose(model_path: str | Path, recording: str | Path | Recording,
     ranking = score(fits, est)
     singles = {c.name: c for c in chosen}
     best_single = next((r for r in ranking if r.accepted), None)
+    mesh, mesh_of = None, None
+    if combine and refine and best_single is not None and not best_single.explains:
+        # discretisation before physics: a single explanation that reaches the noise once
+        # refitted on a refined mesh needs no partner (the partner would fit mesh error)
+        say(f"refitting {best_single.name} on a refined mesh")
+        mesh, mesh_of = mesh_check(best_single.fit, ctx, sim, obs, est.sigma), best_single.name
+        if mesh is not None and mesh["rms_mm"] <= MESH_TO_NOISE * est.sigma:
+            combine = False
     if combine and (best_single is None or not best_single.explains) and \
             (est.significant or any(r.evidence for r in ranking)):
         combos = []
@@ -257,10 +266,11 @@ def diagnose(model_path: str | Path, recording: str | Path | Recording,
                 disc.assess(rec, obs, est)
             ranking = score(fits, est)
             best = _best(ranking, nominal)
-    mesh = None
-    if best is not None and refine:
+    if best is not None and refine and mesh_of != best.name:
         say(f"refitting {best.name} on a refined mesh")
         mesh = mesh_check(best.fit, ctx, sim, obs, est.sigma)
+    elif best is None:
+        mesh = None
     verdict = _verdict(best, ranking, nominal, est, disc, ctx, sim, mesh)
     verdict.limits = data_limits(rec, est, ranking, best)
     after = None
