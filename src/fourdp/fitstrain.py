@@ -28,6 +28,7 @@ import click
 import numpy as np
 
 from .errors import UserError
+from .viz.figures import pyplot, save_figure
 
 FORMS = ("exp", "biexp")
 N_PARAMS = {"exp": 2, "biexp": 4}
@@ -261,9 +262,7 @@ def material_toml(chosen: Fit, data: StrainData, material: str, why: str,
 
 def plot_fits(data: StrainData, fits: list[Fit], chosen: Fit, path: Path) -> Path:
     """Data, every fitted curve (the chosen one solid) and the residuals, as a PNG."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
     fig, (ax, ar) = plt.subplots(2, 1, figsize=(6.4, 5.6), sharex=True,
                                  gridspec_kw={"height_ratios": [3, 1]})
     tt = np.linspace(0.0, data.time.max(), 400)
@@ -279,10 +278,7 @@ def plot_fits(data: StrainData, fits: list[Fit], chosen: Fit, path: Path) -> Pat
     ar.axhline(0.0, color="0.5", lw=0.8)
     ar.set_xlabel("time (s)")
     ar.set_ylabel("fit − data")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 # --- the command ------------------------------------------------------------------------

@@ -58,6 +58,7 @@ from ..design import paths
 from ..errors import SolverError, UserError
 from ..modelfile import build_model, read_model_data
 from ..plugins import plugin_manager
+from ..viz.figures import pyplot, save_figure
 from . import geometry
 from .io import State, find_states, load_state
 from .simulated import LINES, strip_line
@@ -799,9 +800,7 @@ def outcome_json(outcome: StudyOutcome) -> dict:
 
 def shapes_figure(outcome: StudyOutcome, path: Path) -> None:
     """Every state: the registered contour over the simulated traced line."""
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
+    plt = pyplot()
     res = outcome.results
     series = list(dict.fromkeys(r.sd.state.series for r in res))
     temps = sorted({r.sd.state.temperature_C for r in res})
@@ -818,10 +817,8 @@ def shapes_figure(outcome: StudyOutcome, path: Path) -> None:
                      f"vs {r.theta_pred:.0f}°, d {r.distance_rms:.2f}", fontsize=8)
         ax.tick_params(labelsize=6)
     axes[0, 0].legend(fontsize=6)
-    fig.tight_layout()
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    save_figure(fig, path, dpi=110)
 
 
 def live_line(params: list[Parameter]):

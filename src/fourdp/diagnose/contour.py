@@ -57,6 +57,7 @@ from ..contours.simulated import strip_line
 from ..errors import SolverError, UserError
 from ..modelfile import build_model, read_model_data
 from ..plugins import plugin_manager
+from ..viz.figures import pyplot, save_figure
 from .candidates import Fit, ModelContext, fit, nominal_fit
 from .ranking import DISTINGUISH, EVIDENCE, BeforeAfter, Ranked, heldout_check, \
     heldout_split, judge, \
@@ -719,17 +720,10 @@ def contour_markdown(d: ContourDiagnosis, figures=()) -> str:
     return "\n".join(lines)
 
 
-def _plt():
-    import matplotlib
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-    return plt
-
-
 def _plot_overlay(d: ContourDiagnosis, path: Path) -> Path:
     """The simulated strip (mesh outline, traced line) with the registered photo contour
     coloured by its distance to the line."""
-    plt = _plt()
+    plt = pyplot()
     from matplotlib.collections import PolyCollection
     from .report import _polys
     sims = [("nominal model", d.nominal.simulated)]
@@ -754,14 +748,11 @@ def _plot_overlay(d: ContourDiagnosis, path: Path) -> Path:
     if d.contact.missing:
         axes[0, 0].text(0.02, 0.02, "contact left out of the model", transform=axes[0, 0].transAxes,
                         fontsize=8, color="C3")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def _plot_curvature(d: ContourDiagnosis, path: Path) -> Path:
-    plt = _plt()
+    plt = pyplot()
     k = d.curvature
     fig, ax = plt.subplots(figsize=(7, 3.6))
     ax.plot(k.u, k.measured, "o-", ms=3, color="0.2", label="photo")
@@ -773,14 +764,11 @@ def _plot_curvature(d: ContourDiagnosis, path: Path) -> Path:
     ax.set_ylabel("curvature κ (1/unit)")
     ax.set_title(f"{d.name}: curvature along the strip", fontsize=9)
     ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def _plot_distance(d: ContourDiagnosis, path: Path) -> Path:
-    plt = _plt()
+    plt = pyplot()
     u = d.s / d.s[-1]
     fig, ax = plt.subplots(figsize=(7, 3.4))
     ax.plot(u, d.nominal.simulated.distance, "o-", ms=3, color="C3", label="nominal")
@@ -791,10 +779,7 @@ def _plot_distance(d: ContourDiagnosis, path: Path) -> Path:
     ax.set_xlabel("s / L along the contour")
     ax.set_ylabel("signed distance to the simulated line")
     ax.legend(fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 # --- the PNIPAM/PDMS states: a study-like command -------------------------------------------

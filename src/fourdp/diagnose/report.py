@@ -19,14 +19,13 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+from matplotlib.collections import PolyCollection
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.collections import PolyCollection  # noqa: E402
+from ..viz.figures import pyplot, save_figure
+from .residuals import residual_field, rms
 
-from .residuals import residual_field, rms  # noqa: E402
+plt = pyplot()
 
 # corner (and mid-side) nodes of each family's element, in drawing order
 _OUTLINE = {4: [0, 1, 3, 2], 9: [0, 1, 2, 5, 8, 7, 6, 3], 3: [0, 1, 2]}
@@ -253,10 +252,7 @@ def plot_residual_map(d, path: Path) -> Path:
         ax.set_xlabel("x (mm)")
         ax.set_ylabel("y (mm)")
         ax.legend(loc="best", fontsize=7)
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def _rms_per_frame(rec, markers) -> np.ndarray:
@@ -281,10 +277,7 @@ def plot_residual_time(d, path: Path) -> Path:
     ax.set_yscale("log")
     ax.legend(fontsize=8)
     ax.set_title("residual against time")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def plot_residual_markers(d, path: Path) -> Path:
@@ -309,10 +302,7 @@ def plot_residual_markers(d, path: Path) -> Path:
         ax.set_ylabel(f"marker (by distance from {d.location.anchor})")
         ax.set_title(title)
         fig.colorbar(im, ax=ax, label="|residual| / σ")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def plot_overlay(d, path: Path) -> Path:
@@ -336,7 +326,4 @@ def plot_overlay(d, path: Path) -> Path:
     ax.set_ylabel("y (mm)")
     ax.legend(fontsize=7, loc="best")
     ax.set_title("recorded (o), nominal (x) and fitted (+) markers")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)

@@ -5,12 +5,12 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-import matplotlib
+import numpy as np
+from matplotlib.collections import PolyCollection
 
-matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib.collections import PolyCollection  # noqa: E402
+from .figures import pyplot, save_figure
+
+plt = pyplot()
 
 # corner nodes of each family's element, in drawing order (tensor-product node numbering)
 _OUTLINE = {4: [0, 1, 3, 2], 9: [0, 1, 2, 5, 8, 7, 6, 3], 3: [0, 1, 2]}
@@ -32,10 +32,7 @@ def plot_convergence(ds, path: Path) -> Path:
     ax2.set_xlabel("iteration (forward simulation)")
     fig.suptitle(f"{ds.attrs.get('name', '')}: target {ds.attrs.get('metric_name', '')} = "
                  f"{ds.attrs.get('target', 0):g} {unit}")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
 
 
 def _polys(X: np.ndarray, conn: np.ndarray) -> np.ndarray:
@@ -69,7 +66,4 @@ def plot_shapes(ds, path: Path, iteration: int | None = None) -> Path:
     ax.set_xlabel("x (mm)")
     ax.set_ylabel("y (mm)")
     ax.legend(loc="best")
-    fig.tight_layout()
-    fig.savefig(path, dpi=120)
-    plt.close(fig)
-    return path
+    return save_figure(fig, path)
