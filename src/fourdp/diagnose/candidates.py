@@ -19,8 +19,11 @@ ranking and the report are the same for every candidate.
 bounds: bounded trust-region least squares (``scipy.optimize.least_squares``, TRF) on
 parameters mapped to [0, 1] (log-uniformly when a range spans decades), the Jacobian by
 forward differences of whole simulations (steps of 2% of the range, well above the
-solver's own tolerance), started from the best of a short scan of the range and from
-warm starts (a previous fit), with a budget of simulations. The parameters' standard
+solver's own tolerance), started from the best of a short scan of the range (two or
+more parameters: the diagonal and a few quasi-random interior points) or from warm
+starts (a previous fit), with a budget of simulations. A fresh fit that ends on a bound
+is restarted once from the interior and the better of the two kept; a parameter that
+stays on its bound is flagged (``Fit.at_bound``). The parameters' standard
 errors come from the Jacobian at the optimum, cov = (JᵀJ)⁻¹ · max(1, χ²/(n − k)).
 """
 
@@ -34,6 +37,7 @@ from typing import ClassVar
 
 import numpy as np
 from scipy.optimize import least_squares
+from scipy.stats import qmc
 
 from .residuals import Observations, Simulated, Simulator, rms
 
@@ -43,6 +47,9 @@ DIFF_STEP = 0.02
 XTOL = 2e-3
 #: … or lowers χ² by less than this fraction (immaterial to any ranking)
 FTOL = 1e-3
+#: extra simulations per parameter beyond the first, for a fresh fit of two or more
+#: parameters: the quasi-random global phase and a restart from the interior
+RESTART_BUDGET = 6
 
 
 @dataclass(frozen=True)
@@ -318,6 +325,8 @@ def fit(candidate: Candidate, ctx: ModelContext, simulator: Simulator, obs: Obse
     params = candidate.parameters(ctx)
     k = len(params)
     sims0 = simulator.simulations
+    if not starts and k >= 2:
+        budget += RESTART_BUDGET * (k - 1)      # the global phase and a restart
     f = Objective(candidate, params, ctx, simulator, obs, sigma, budget)
     message = ""
     try:
@@ -327,24 +336,23 @@ def fit(candidate: Candidate, ctx: ModelContext, simulator: Simulator, obs: Obse
         else:
             z_starts = [np.array([p.to_unit(p.start) for p in params])]
             if scan:
-                # one parameter: a scan of its range; more: points along the diagonal
-                grid = np.linspace(0.1, 0.9, scan if k == 1 else max(scan - 1, 1))
-                z_starts += [np.full(k, g) for g in grid]
+                z_starts += _global_starts(k, scan)
         chi = []
         for z in z_starts:
             r = f(z)
             chi.append(float(r @ r))
-        z0 = z_starts[int(np.argmin(chi))]
-        # a start on the bound would make the forward difference leave the box
-        z0 = np.clip(z0, 1e-3, 1 - 1e-3)
-        # iterate on w = 1 + z ∈ [1, 2]: scipy's relative step and xtol then act as
-        # absolute fractions of the range, also for a parameter converging to a bound at 0
-        res = least_squares(lambda w: f(w - 1.0), z0 + 1.0, bounds=(np.ones(k), 2 * np.ones(k)),
-                            method="trf", diff_step=DIFF_STEP / 1.5, x_scale=np.ones(k),
-                            xtol=XTOL, ftol=FTOL, gtol=1e-8, max_nfev=budget)
-        message = res.message
-        jac = res.jac
-        z_best = np.clip(res.x - 1.0, 0.0, 1.0)
+        ranked = [z_starts[i] for i in np.argsort(chi, kind="stable")]
+        z_best, jac, message = _descend(f, ranked[0], budget)
+        stuck = _at_bound(z_best)
+        if stuck and k >= 2 and f.runs < f.budget:
+            # a fit that ends on a bound is restarted from the interior (the next-best
+            # start, with the stuck parameters moved to mid-range); the better one stays
+            z1 = (ranked[1] if len(ranked) > 1 else z_best).copy()
+            z1[stuck] = 0.5
+            z_r, jac_r, msg_r = _descend(f, z1, budget)
+            r_old, r_new = f(z_best), f(z_r)
+            if float(r_new @ r_new) < float(r_old @ r_old):
+                z_best, jac, message = z_r, jac_r, msg_r + " (after a restart from the interior)"
     except _Budget:
         message = f"stopped at the budget of {budget} simulations"
         jac = None
@@ -359,13 +367,42 @@ def fit(candidate: Candidate, ctx: ModelContext, simulator: Simulator, obs: Obse
         jac = _jacobian(f, z_best)
     values = f.values(z_best)
     errors = _errors(params, z_best, jac, chi2, obs.n)
-    at_bound = [p.name for p, z in zip(params, z_best) if z <= 1e-3 or z >= 1 - 1e-3]
+    at_bound = [params[i].name for i in _at_bound(z_best)]
     r_mm = resid * sigma
     return Fit(candidate.name, candidate.title, values, errors,
                {p.name: p.unit for p in params}, chi2, obs.n, k, rms(r_mm),
                simulator.simulations - sims0, _time.perf_counter() - t0, message, at_bound,
                sim, z_best, candidate, data, note=candidate.note(ctx), residual=r_mm,
                jac_mm=None if jac is None else jac * sigma, params=params)
+
+
+def _global_starts(k: int, scan: int) -> list[np.ndarray]:
+    """The coarse global phase: one parameter, a scan of its range; more, the diagonal
+    and a few quasi-random (Halton) points in the interior of the box, so that a valley
+    away from the diagonal is not missed."""
+    if k == 1:
+        return [np.full(1, g) for g in np.linspace(0.1, 0.9, scan)]
+    out = [np.full(k, g) for g in np.linspace(0.1, 0.9, max(scan - 1, 1))]
+    points = qmc.Halton(d=k, scramble=False).random(2 * k + 1)[1:]   # skip the origin
+    return out + [0.1 + 0.8 * z for z in points]
+
+
+def _descend(f: Objective, z0: np.ndarray, budget: int):
+    """Bounded trust-region least squares from z0; returns (z, jacobian, message).
+    Raises :class:`_Budget` when the budget runs out."""
+    k = z0.size
+    # a start on the bound would make the forward difference leave the box
+    z0 = np.clip(z0, 1e-3, 1 - 1e-3)
+    # iterate on w = 1 + z ∈ [1, 2]: scipy's relative step and xtol then act as
+    # absolute fractions of the range, also for a parameter converging to a bound at 0
+    res = least_squares(lambda w: f(w - 1.0), z0 + 1.0, bounds=(np.ones(k), 2 * np.ones(k)),
+                        method="trf", diff_step=DIFF_STEP / 1.5, x_scale=np.ones(k),
+                        xtol=XTOL, ftol=FTOL, gtol=1e-8, max_nfev=budget)
+    return np.clip(res.x - 1.0, 0.0, 1.0), res.jac, res.message
+
+
+def _at_bound(z: np.ndarray) -> list[int]:
+    return [i for i, zi in enumerate(z) if zi <= 1e-3 or zi >= 1 - 1e-3]
 
 
 def _jacobian(f: Objective, z: np.ndarray) -> np.ndarray | None:

@@ -58,9 +58,10 @@ def _plugins(ctx: click.Context):
 @click.option("--budget", type=click.IntRange(4, 500), default=24, show_default=True,
               help="Simulations per candidate fit.")
 @click.option("--no-figures", is_flag=True, help="Write the Markdown report without PNGs.")
-@click.option("--mesh-correction", is_flag=True,
-              help="Subtract the nominal mesh's own discretisation error (Richardson "
-                   "estimate) from every simulation when it is part of the mismatch.")
+@click.option("--mesh-correction/--no-mesh-correction", default=True, show_default=True,
+              help="Solution verification: when the nominal mesh is not converged "
+                   "relative to the noise, correct every simulation by its mesh's own "
+                   "discretisation error (towards the refined/extrapolated nominal).")
 @click.option("--scale", type=float, default=1.0, show_default=True, metavar="MM",
               help="Contours: mm per image unit of the traced coordinates.")
 @click.option("--line", "line", default="convex", show_default=True,

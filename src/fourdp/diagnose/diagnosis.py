@@ -27,8 +27,8 @@ from ..modelfile import build_model, read_model_data
 from ..plugins import Plugins, plugin_manager
 from .candidates import Candidate, Fit, ModelContext, fit, nominal_fit
 from .markers import map_markers
-from .ranking import DISTINGUISH, EVIDENCE, BeforeAfter, DiscretisationCheck, Ranked, \
-    combinations, discretisation_check, heldout_check, heldout_split, judge, mesh_check, \
+from .ranking import CONVERGED, DISTINGUISH, EVIDENCE, BeforeAfter, DiscretisationCheck, \
+    Ranked, combinations, discretisation_check, heldout_check, heldout_split, judge, mesh_check, \
     nested, rank
 from .recording import Recording, read_recording
 from .residuals import Location, NoiseEstimate, Observations, Simulator, estimate_noise, \
@@ -37,6 +37,9 @@ from .residuals import Location, NoiseEstimate, Observations, Simulator, estimat
 #: held-out checks are run for at most this many of the best candidates
 HELDOUT_LIMIT = 4
 MESH_TO_NOISE = 1.2     # RMS/σ of a refitted single explanation that needs no partner
+#: the share of the nominal mesh's own error that a candidate's change of the model may
+#: leave uncorrected (the correction is the nominal model's error, not the candidate's)
+CORRECTION_SPREAD = 0.25
 
 
 @dataclass
@@ -68,6 +71,7 @@ class Diagnosis(BeforeAfter):
     wall_time: float
     model_name: str = ""
     mesh: dict | None = None            # the best explanation refitted on a refined mesh
+    model_error: float = 0.0            # mm: the discretisation error left in the fitted model
 
     def to_json(self) -> dict:
         """Plain JSON types only; non-finite numbers become None."""
@@ -92,7 +96,8 @@ class Diagnosis(BeforeAfter):
             "location": self.location.to_dict(),
             "location_after": self.after.to_dict() if self.after is not None else None,
             "discretisation": self.discretisation.to_dict() if self.discretisation else None,
-            "mesh_check": self.mesh,
+            "mesh_check": self.mesh, "model_error_mm": self.model_error,
+            "corrected": bool(self.discretisation is not None and self.discretisation.corrected),
             "simulations": self.simulations, "wall_time_s": self.wall_time,
             "recording": {"source": self.recording.source, "frames": self.recording.n_frames,
                           "markers": self.recording.n_markers,
@@ -132,16 +137,16 @@ def active_materials(spec, t_end: float) -> list[str]:
 def diagnose(model_path: str | Path, recording: str | Path | Recording,
              plugins: Plugins | None = None, *, candidates: list[str] | None = None,
              noise: float | None = None, combine: bool = True, refine: bool = True,
-             budget: int = 24, mesh_correction: bool = False,
+             budget: int = 24, mesh_correction: bool = True,
              progress=None) -> Diagnosis:
     """Diagnose the mismatch between a model file and a recording (see module doc).
 
-    ``mesh_correction``: when the discretisation check finds that the nominal mesh's own
-    error is part of the mismatch, subtract its Richardson estimate from every later
-    simulation on the checked meshes (defect correction), so that no candidate absorbs
-    it. Right for a real sample (converged physics) when the mesh converges regularly;
-    off by default, since two levels and an assumed order can misjudge a singular
-    problem, and a recording made on the nominal mesh itself has no such error."""
+    ``mesh_correction`` (default): solution verification comes first. When the nominal
+    mesh is not converged relative to the noise (refining it moves the markers by more
+    than CONVERGED σ), every simulation is corrected by its mesh's own error towards
+    the converged nominal markers (defect correction), so that no candidate absorbs
+    discretisation error — right for a real part, whose recording never comes from
+    the nominal mesh. Off: the candidates are fitted on the nominal mesh as it is."""
     t_wall = _time.perf_counter()
     say = progress or (lambda message: None)
     plugins = plugins or plugin_manager()
@@ -181,24 +186,39 @@ def diagnose(model_path: str | Path, recording: str | Path | Recording,
                           distinguishable=True)
         return Diagnosis(rec, ctx, est, nominal, where, disc, [], {}, None, None, verdict,
                          sim.simulations, _time.perf_counter() - t_wall, spec.name)
-    own = disc.corrections() if (mesh_correction and disc is not None) else {}
-    n0 = first.model.mesh.X.shape[0]
-    if own and n0 in own and rms(own[n0]) > 0.5 * est.sigma:
-        # the mesh's own error is comparable with the noise: subtract its estimate from
-        # every simulation on the checked meshes, so that no candidate absorbs it
+    model_error = 0.0
+    if disc is not None and np.isfinite(disc.own_error):
+        model_error = disc.own_error
+    if mesh_correction and disc is not None and disc.reference is not None and \
+            disc.own_error > CONVERGED * est.sigma:
+        # the nominal mesh is not converged relative to the noise: correct every
+        # simulation by its mesh's own error, so that no candidate absorbs it
         say("correcting the simulations for the mesh's own discretisation error")
-        sim.corrections = own
-        first = replace(first, markers=first.markers
-                        + sim.corrections[first.model.mesh.X.shape[0]])
+        sim.correct_towards(disc.reference, data, disc.corrections())
+        disc.corrected = True
+        first = replace(first, markers=first.markers + sim.correction(data, first.model))
         r0 = residual_field(rec, first.markers)
         est = estimate_noise(rec, r0, noise)
         nominal = nominal_fit(sim, ctx, obs, est.sigma, first)
         where = locate(rec, r0, first, est.sigma)
-        disc.text += (f"; every simulation on the checked meshes was corrected by the "
-                      f"estimate of its own error at the markers (defect correction; "
-                      f"{rms(own[n0]):.3g} mm RMS on the nominal mesh, against the "
-                      f"{'extrapolated' if disc.order is not None else 'finest'} level), "
-                      f"and the nominal model so corrected leaves RMS {nominal.rms:.3g} mm")
+        model_error = float(np.hypot(disc.reference_error, CORRECTION_SPREAD * disc.own_error))
+        reference = (f"the Richardson limit (observed order {disc.order:.2g})"
+                     if disc.order is not None else
+                     f"the finest level, {disc.nodes[-1][0]} × {disc.nodes[-1][1]} nodes")
+        disc.text += (f". Solution verification: the nominal mesh ({disc.nodes[0][0]} × "
+                      f"{disc.nodes[0][1]} nodes) is not converged relative to the noise "
+                      f"(its own error at the markers ≈ {disc.own_error:.3g} mm, "
+                      f"{disc.own_error / est.sigma:.1f}σ), so every simulation was "
+                      f"corrected towards {reference} by its mesh's own error (defect "
+                      f"correction; the reference's own error ≈ {disc.reference_error:.2g} mm); "
+                      f"the nominal model so corrected leaves RMS {nominal.rms:.3g} mm")
+    elif disc is not None and np.isfinite(disc.own_error):
+        disc.text += (f". Solution verification: the nominal mesh's own error at the markers "
+                      f"≈ {disc.own_error:.3g} mm ({disc.own_error / est.sigma:.2f}σ)"
+                      + (": converged relative to the noise, fitted as it is"
+                         if disc.own_error <= CONVERGED * est.sigma else
+                         ": NOT converged relative to the noise and not corrected "
+                         "(mesh correction is off)"))
 
     skipped, fits = {}, []
     for cand in chosen:
@@ -229,12 +249,18 @@ def diagnose(model_path: str | Path, recording: str | Path | Recording,
     singles = {c.name: c for c in chosen}
     best_single = next((r for r in ranking if r.accepted), None)
     mesh, mesh_of = None, None
+    tolerance = float(np.hypot(est.sigma, model_error))     # noise and the model's own error
+    if combine and best_single is not None and not best_single.explains and \
+            best_single.fit.rms <= MESH_TO_NOISE * tolerance:
+        # parsimony: what the best single leaves is within the model's own error, so a
+        # partner would only fit that error
+        combine = False
     if combine and refine and best_single is not None and not best_single.explains:
         # discretisation before physics: a single explanation that reaches the noise once
         # refitted on a refined mesh needs no partner (the partner would fit mesh error)
         say(f"refitting {best_single.name} on a refined mesh")
         mesh, mesh_of = mesh_check(best_single.fit, ctx, sim, obs, est.sigma), best_single.name
-        if mesh is not None and mesh["rms_mm"] <= MESH_TO_NOISE * est.sigma:
+        if mesh is not None and mesh["rms_mm"] <= MESH_TO_NOISE * tolerance:
             combine = False
     if combine and (best_single is None or not best_single.explains) and \
             (est.significant or any(r.evidence for r in ranking)):
@@ -249,7 +275,7 @@ def diagnose(model_path: str | Path, recording: str | Path | Recording,
         score(combos, est, floor)
         fits = fits + combos
         ranking = score(fits, est)
-    best = _best(ranking, nominal)
+    best = _best(ranking, tolerance)
 
     if best is not None and noise is None:
         # σ from the nominal residual is an upper bound: a smooth field never takes up a
@@ -265,20 +291,22 @@ def diagnose(model_path: str | Path, recording: str | Path | Recording,
             if disc is not None:
                 disc.assess(rec, obs, est)
             ranking = score(fits, est)
-            best = _best(ranking, nominal)
+            tolerance = float(np.hypot(est.sigma, model_error))
+            best = _best(ranking, tolerance)
     if best is not None and refine and mesh_of != best.name:
         say(f"refitting {best.name} on a refined mesh")
         mesh = mesh_check(best.fit, ctx, sim, obs, est.sigma)
     elif best is None:
         mesh = None
-    verdict = _verdict(best, ranking, nominal, est, disc, ctx, sim, mesh)
+    verdict = _verdict(best, ranking, nominal, est, disc, ctx, sim, mesh, model_error)
     verdict.limits = data_limits(rec, est, ranking, best)
     after = None
     if best is not None:
         after = locate(rec, residual_field(rec, best.fit.simulated.markers), first, est.sigma)
     where = locate(rec, r0, first, est.sigma)
     return Diagnosis(rec, ctx, est, nominal, where, disc, ranking, skipped, best, after,
-                     verdict, sim.simulations, _time.perf_counter() - t_wall, spec.name, mesh)
+                     verdict, sim.simulations, _time.perf_counter() - t_wall, spec.name, mesh,
+                     model_error)
 
 
 def _try_fit(cand, ctx, sim, obs, sigma, skipped, **kw) -> Fit | None:
@@ -308,21 +336,32 @@ def _chosen(plugins: Plugins, names: list[str] | None) -> list[Candidate]:
     return out
 
 
-def _best(ranking: list[Ranked], nominal: Fit) -> Ranked | None:
-    """The accepted explanation with the lowest BIC; a combination only when it beats
-    its best part by EVIDENCE (parsimony)."""
+def _best(ranking: list[Ranked], tolerance: float) -> Ranked | None:
+    """The accepted single explanation with the lowest BIC; a combination only when it
+    explains the recording cleanly (to the noise, or to within ``tolerance`` mm, the
+    noise and the model's own error together) where its best single does not, and beats
+    it by EVIDENCE. BIC alone would name a partner for any model-form error beyond the
+    noise: with a thousand observations a partner that takes 0.01 mm off wins by
+    thousands."""
     accepted = [r for r in ranking if r.accepted]
-    if not accepted:
-        return None
-    best = accepted[0]
-    for r in accepted[1:]:
-        if nested(r.fit, best.fit) and " + " in best.name and " + " not in r.name and \
-                r.fit.bic - best.fit.bic < EVIDENCE:
-            best = r
+    singles = [r for r in accepted if " + " not in r.name]
+    best = singles[0] if singles else None
+    if best is not None and _clean(best, tolerance):
+        return best
+    for pair in (r for r in accepted if " + " in r.name):
+        if _clean(pair, tolerance) and (best is None or pair.fit.bic < best.fit.bic - EVIDENCE):
+            return pair
     return best
 
 
-def _verdict(best, ranking, nominal, est, disc, ctx, sim, mesh=None) -> Verdict:
+def _clean(r: Ranked, tolerance: float) -> bool:
+    """Explains the recording: nothing significant left, or an RMS within the model's
+    own error."""
+    return r.explains or (r.accepted and r.fit.rms <= MESH_TO_NOISE * tolerance)
+
+
+def _verdict(best, ranking, nominal, est, disc, ctx, sim, mesh=None,
+             model_error: float = 0.0) -> Verdict:
     sigma = est.sigma
     disc_note = ""
     if disc is not None and disc.kind == "contributes":
@@ -360,8 +399,12 @@ def _verdict(best, ranking, nominal, est, disc, ctx, sim, mesh=None) -> Verdict:
             f"{f.rms / sigma:.2f}× noise); BIC lower by {best.delta_bic:.1f}; held-out RMS "
             f"{f.heldout['rms_nominal_mm']:.3g} → {f.heldout['rms_mm']:.3g} mm.")
     if not best.explains:
-        head += (" It explains part of the mismatch only: a significant residual is left "
-                 f"(lack-of-fit p = {best.lack_of_fit.p:.2g}).")
+        left = float(np.sqrt(max(f.rms ** 2 - sigma ** 2, 0.0)))
+        own = (f"; the model's own (discretisation) error is ≈ {model_error:.2g} mm"
+               if model_error > 0 else "")
+        head += (f" It explains most of the mismatch; {left:.2g} mm ({left / sigma:.1f}σ) "
+                 f"beyond the noise remain that no candidate explains cleanly (lack-of-fit "
+                 f"p = {best.lack_of_fit.p:.2g}{own}).")
     if mesh is not None:
         nodes = ctx.data["mesh"]["nodes"]
         fine = "; ".join(f"{k} = {_pm(v, mesh['errors'].get(k), f.units.get(k, ''))}"

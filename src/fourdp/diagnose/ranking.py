@@ -33,12 +33,15 @@ from ..modelfile import build_model
 from .candidates import Candidate, Combination, Fit, ModelContext, fit
 from .recording import Recording
 from .residuals import ALPHA, NoiseEstimate, Observations, Simulator, lack_of_fit, \
-    residual_field, rms
+    mesh_key, residual_field, rms
 
 EVIDENCE = 10.0
 DISTINGUISH = 6.0
-#: the 4× refinement is run when it has at most this many nodes
-FINE_LIMIT = 1000
+#: the 4× refinement is run when it has at most this many nodes (2D 121 × 33: ~20 s)
+FINE_LIMIT = 4500
+#: a mesh is converged relative to the noise when refining it moves the markers by at
+#: most this fraction of σ (RMS)
+CONVERGED = 0.25
 
 
 def aic(chi2: float, k: int) -> float:
@@ -229,20 +232,40 @@ class DiscretisationCheck:
     kind: str = "none"                      # "none" | "dominant" | "contributes"
     text: str = ""
     converged: np.ndarray | None = None     # Richardson-extrapolated nominal markers
+    corrected: bool = False                 # later simulations corrected towards the reference
 
-    def corrections(self) -> dict[int, np.ndarray]:
-        """Each checked mesh's own discretisation error at the markers, reference −
-        simulated (mm), keyed by its node count: added to every later simulation on that
-        mesh (defect correction: a candidate that changes the model a little changes its
-        discretisation error less than the error itself). The reference is the
-        Richardson extrapolation when three levels converge with an observed order, else
-        the finest level itself (two levels, or no regular convergence: an assumed order
-        could overshoot)."""
+    @property
+    def reference(self) -> np.ndarray | None:
+        """The best estimate of the converged nominal markers: the Richardson
+        extrapolation when three levels converge with an observed order, else the finest
+        level itself (two levels, or no regular convergence: an assumed order could
+        overshoot)."""
         if len(self.simulated) < 2:
-            return {}
-        ref = self.converged if self.order is not None and self.converged is not None \
+            return None
+        return self.converged if self.order is not None and self.converged is not None \
             else self.simulated[-1].markers
-        return {sim.model.mesh.X.shape[0]: ref - sim.markers for sim in self.simulated}
+
+    def corrections(self) -> dict[tuple, np.ndarray]:
+        """Each checked mesh's own discretisation error at the markers, reference −
+        simulated (mm), keyed by :func:`~fourdp.diagnose.residuals.mesh_key`: added to
+        every later simulation on that mesh (defect correction: a candidate that changes
+        the model a little changes its discretisation error less than the error
+        itself)."""
+        ref = self.reference
+        if ref is None:
+            return {}
+        return {mesh_key(sim.model.mesh): ref - sim.markers for sim in self.simulated}
+
+    @property
+    def reference_error(self) -> float:
+        """mm: how far the reference itself may still be from the converged markers —
+        the last level's change when no order was observed (a first-order bound), else
+        the extrapolation's step (fine → extrapolated)."""
+        if len(self.simulated) < 2:
+            return float("nan")
+        if self.order is not None and self.converged is not None:
+            return rms(self.converged - self.simulated[-1].markers)
+        return self.levels[-1].change_rms if self.levels else float("nan")
 
     def assess(self, rec: Recording, obs: Observations, noise: NoiseEstimate) -> None:
         """Score the levels against the recording at noise ``noise`` and decide."""
@@ -257,8 +280,8 @@ class DiscretisationCheck:
         self.order = None
         if len(self.levels) >= 3:
             d1, d2 = self.levels[1].change_rms, self.levels[2].change_rms
-            if d1 > 0 and d2 > 0 and d2 < d1:
-                self.order = math.log2(d1 / d2)
+            if d1 > 0 and d2 > 0 and d2 < 0.9 * d1:
+                self.order = math.log2(d1 / d2)      # a regular convergence only
         if len(self.simulated) >= 2:
             # Richardson from the two finest levels, with the observed order (else 2)
             p = self.order if self.order is not None else 2.0
@@ -267,36 +290,42 @@ class DiscretisationCheck:
             self.converged = converged
             self.extrapolated_rms = rms(obs.residual(converged))
             self.extrapolated_p = lack_of_fit(rec, residual_field(rec, converged), noise).p
-            self.own_error = rms(self.simulated[0].markers - converged)
+            self.own_error = rms(self.simulated[0].markers - self.reference)
         self.kind, self.text = _discretisation_verdict(self, noise, obs.n)
 
     def to_dict(self) -> dict:
         return {"levels": [vars(lv) for lv in self.levels], "order": self.order,
                 "extrapolated_rms_mm": self.extrapolated_rms,
                 "extrapolated_lack_of_fit_p": self.extrapolated_p,
-                "own_error_mm": self.own_error, "kind": self.kind, "text": self.text}
+                "own_error_mm": self.own_error, "reference_error_mm": self.reference_error,
+                "kind": self.kind, "text": self.text}
 
 
 def discretisation_check(ctx: ModelContext, simulator: Simulator, rec: Recording,
                          obs: Observations, noise: NoiseEstimate, nominal: Fit,
                          levels: int | None = None) -> DiscretisationCheck:
-    """Re-simulate the nominal model refined 2× (and 4× for small meshes, when the first
-    refinement lowered the residual) and say whether the residual shrinks with it."""
+    """Solution verification of the nominal model at the markers: re-simulate it refined
+    2×, and 4× when the first refinement moved the markers by more than
+    :data:`CONVERGED` σ (the nominal mesh is not converged relative to the noise) and
+    the 4× mesh is affordable (:data:`FINE_LIMIT` nodes); then say whether the residual
+    shrinks with refinement. The levels also give the converged reference that every
+    later simulation is corrected towards (:attr:`DiscretisationCheck.reference`)."""
     nx, ny = ctx.data["mesh"]["nodes"][:2]
-    n_levels = levels or (3 if (4 * (nx - 1) + 1) * (4 * (ny - 1) + 1) <= FINE_LIMIT else 2)
+    affordable = math.prod(4 * (n - 1) + 1 for n in ctx.data["mesh"]["nodes"]) <= FINE_LIMIT
+    n_levels = levels or (3 if affordable else 2)
     factors = [1, 2, 4][:max(2, min(n_levels, 3))]
     check = DiscretisationCheck([list(ctx.data["mesh"]["nodes"])], [nominal.simulated])
-    chi2 = [nominal.chi2]
     for f in factors[1:]:
-        if len(chi2) >= 2 and not chi2[-1] < chi2[-2]:
-            break                 # the first refinement did not help: no need for more
+        if len(check.simulated) >= 2 and levels is None and \
+                rms(check.simulated[-1].markers - check.simulated[-2].markers) \
+                <= CONVERGED * noise.sigma:
+            break                 # already converged relative to the noise
         data_f = refined(ctx.data, f)
         sim = simulator.run(data_f)
         if sim is None:
             break
         check.nodes.append(list(data_f["mesh"]["nodes"]))
         check.simulated.append(sim)
-        chi2.append(float(np.sum((obs.residual(sim.markers) / noise.sigma) ** 2)))
     check.assess(rec, obs, noise)
     return check
 

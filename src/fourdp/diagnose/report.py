@@ -190,6 +190,10 @@ def markdown(d, figures: list[str] = ()) -> str:
                           "ΔBIC vs nominal", "BIC − best", "RMS (mm)", "held-out (mm)",
                           "status", "sims"], rows), ""]
         notes = [f"- {r.name}: {r.fit.note}" for r in d.ranking if r.fit.note]
+        notes += [f"- {r.name}: {', '.join(r.fit.at_bound)} ended on the bound of the "
+                  f"range (fits of two or more parameters are restarted once from the "
+                  f"interior): the data push it there, or the range is too narrow"
+                  for r in d.ranking if r.fit.at_bound]
         if notes:
             lines += ["Notes:", ""] + notes + [""]
     if d.skipped:

@@ -22,6 +22,7 @@ The residual of a marker at a frame is what the model misses, r = x_recorded −
 
 from __future__ import annotations
 
+import copy
 import time as _time
 from dataclasses import dataclass
 
@@ -72,10 +73,14 @@ class Simulator:
         self.failures = 0
         self.wall_time = 0.0
         self._maps: dict = {}
-        #: defect corrections (mm, (frames, markers, dim)) added to the simulated markers
-        #: of a mesh with that many nodes: its own discretisation error, estimated by
-        #: Richardson extrapolation (:meth:`DiscretisationCheck.corrections`)
-        self.corrections: dict[int, np.ndarray] = {}
+        #: defect correction: the nominal model's markers on a converged mesh (mm,
+        #: (frames, markers, dim)) and the nominal tables. A simulation on any mesh is
+        #: then corrected by that mesh's own error, reference − nominal model on the same
+        #: mesh (computed once per mesh), so no candidate absorbs discretisation error —
+        #: also a candidate that refines the mesh or splits a layer
+        self.reference: np.ndarray | None = None
+        self.nominal_data: dict | None = None
+        self.corrections: dict[tuple, np.ndarray] = {}
 
     def build(self, data):
         return build_model(data, self.source, self.plugins)
@@ -90,6 +95,29 @@ class Simulator:
     def times(self, model) -> tuple[np.ndarray, int]:
         """Simulation output times and the index of the first recorded frame in them."""
         return simulation_times(model, self.recording.times), 1
+
+    def correct_towards(self, reference: np.ndarray, nominal_data: dict,
+                        known: dict[tuple, np.ndarray] | None = None) -> None:
+        """Correct every later simulation towards ``reference`` (see ``reference``);
+        ``known``: corrections already measured, by :func:`mesh_key`."""
+        self.reference, self.nominal_data = reference, nominal_data
+        self.corrections = dict(known or {})
+
+    def correction(self, data: dict, model) -> np.ndarray | None:
+        """The defect correction of ``model``'s mesh (None without a reference)."""
+        if self.reference is None:
+            return None
+        key = mesh_key(model.mesh)
+        if key not in self.corrections:
+            own = _copy_mesh(self.nominal_data, data)
+            reference, self.reference = self.reference, None    # the raw nominal run
+            try:
+                sim = self.run(own)
+            finally:
+                self.reference = reference
+            self.corrections[key] = (np.zeros_like(reference) if sim is None
+                                     else reference - sim.markers)
+        return self.corrections[key]
 
     def run(self, data) -> Simulated | None:
         spec = self.build(data)
@@ -109,11 +137,30 @@ class Simulator:
         if self.progress is not None:
             self.progress(self.simulations)
         markers = mmap.positions(nodal)
-        correction = self.corrections.get(model.mesh.X.shape[0])
+        correction = self.correction(data, model)
         if correction is not None:
             markers = markers + correction
         return Simulated(markers, mmap.tangents(nodal, model.mesh.X), nodal, model,
                          result.stats)
+
+
+def mesh_key(mesh) -> tuple:
+    """Identifies a mesh by its element family and node coordinates (to 1 nm)."""
+    X = np.round(mesh.X, 6)
+    return (mesh.family.name, X.shape, float(X.sum()), float((X * X).sum()))
+
+
+def _copy_mesh(nominal: dict, data: dict) -> dict:
+    """The nominal tables on ``data``'s mesh (its node counts, element and base-block
+    grid): the nominal physics discretised as a candidate's model is."""
+    out = copy.deepcopy(nominal)
+    out["mesh"] = copy.deepcopy(data["mesh"])
+    base, own = data.get("geometry", {}).get("base"), out.get("geometry", {}).get("base")
+    if base and own:
+        for k in ("intervals", "intervals_x"):
+            if k in base:
+                own[k] = base[k]
+    return out
 
 
 def simulation_times(model, frames: np.ndarray) -> np.ndarray:
