@@ -39,32 +39,11 @@ import struct
 import zlib
 from pathlib import Path
 
+from ..atomic import fsync_dir, write_atomic
 from ..errors import UserError
 
 MAGIC = b"4DPj"
 _FRAME = struct.Struct("<4sII")
-
-
-def _fsync_dir(path: Path) -> None:
-    try:
-        fd = os.open(path, os.O_RDONLY)
-    except OSError:
-        return
-    try:
-        os.fsync(fd)
-    finally:
-        os.close(fd)
-
-
-def write_atomic(path: Path, data: bytes) -> None:
-    """Write a whole file so that a reader sees the old or the new content, never a mix."""
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
-    with open(tmp, "wb") as f:
-        f.write(data)
-        f.flush()
-        os.fsync(f.fileno())
-    os.replace(tmp, path)
-    _fsync_dir(path.parent)
 
 
 def read_frames(path: Path) -> tuple[list[dict], list[int], int]:
@@ -146,7 +125,7 @@ class RunJournal:
         self.lock()
         write_atomic(self.dir / "manifest.json",
                      json.dumps(manifest, separators=(",", ":")).encode())
-        _fsync_dir(self.dir.parent)
+        fsync_dir(self.dir.parent)
 
     def manifest(self) -> dict:
         try:
@@ -229,4 +208,4 @@ class RunJournal:
         self._logs.clear()
         shutil.rmtree(self.dir, ignore_errors=True)
         self.unlock()
-        _fsync_dir(self.dir.parent)
+        fsync_dir(self.dir.parent)

@@ -35,7 +35,6 @@ Export: ``fourdp.open_study(path).to_netcdf("table1.nc")`` (netCDF4 through h5ne
 from __future__ import annotations
 
 import json
-import os
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -45,10 +44,11 @@ import numpy as np
 import xarray as xr
 
 from .. import schema
+from ..atomic import replacing
 from ..design.record import (_ROWS, OPTIONAL_ROWS, IterationLog, quantity_coords,
                              row_attrs, row_dims)
 from ..errors import UserError
-from .journal import RunJournal, _fsync_dir
+from .journal import RunJournal
 from .sweep import Axis
 
 FORMAT, FORMAT_VERSION = "fourdp-study", 1
@@ -188,10 +188,8 @@ def _sessions(records: list[dict]) -> list[dict]:
 def write(record: StudyRecord, path: str | Path) -> Path:
     """Write the whole record to ``path`` atomically (temp file, fsync, rename)."""
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    tmp = path.with_name(f".{path.name}.tmp-{os.getpid()}")
     m = record.manifest
-    with h5py.File(tmp, "w") as f:
+    with replacing(path) as tmp, h5py.File(tmp, "w") as f:
         f.attrs.update({
             "format": FORMAT, "format_version": FORMAT_VERSION, "name": m["name"],
             "study_file": m["study_file"], "study_hash": m["hash"],
@@ -217,10 +215,6 @@ def write(record: StudyRecord, path: str | Path) -> Path:
         cases = f.create_group("cases")
         for case in record.cases:
             _write_case(cases.create_group(case.key), case)
-    with open(tmp, "rb+") as fh:
-        os.fsync(fh.fileno())
-    os.replace(tmp, path)
-    _fsync_dir(path.parent)
     return path
 
 

@@ -136,7 +136,7 @@ def run_study(spec: StudySpec, *, output: str | Path | None = None,
     journal.session_log().append(session)
     record.sessions.append({k: v for k, v in session.items() if k != "t"})
     try:
-        live.snapshot(clean=True)
+        live.snapshot()
         reporter.begin(record, len(todo), ex.describe())
         if spec.stages:            # one after another, each fed by the ones before
             run_stages(spec, record, ex.execute, live.handle, plugin_dirs)
@@ -201,10 +201,7 @@ class _Live:
         if kind in FINAL or time.monotonic() - self._written > self.interval:
             self.snapshot()
 
-    def snapshot(self, clean: bool = False) -> None:
-        if clean:
-            for stale in self.output.parent.glob(f".{self.output.name}.tmp-*"):
-                stale.unlink(missing_ok=True)
+    def snapshot(self) -> None:
         t0 = time.monotonic()
         rec.write(self.record, self.output)
         self._written = time.monotonic()
