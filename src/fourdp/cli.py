@@ -12,6 +12,7 @@ from __future__ import annotations
 import dataclasses
 import json
 import traceback
+from contextlib import ExitStack
 from pathlib import Path
 
 import click
@@ -279,12 +280,15 @@ def design(app: App, design_file: str, as_json: bool, output: str | None,
         spec.optimizer = app.plugins.optimizers.get(optimizer)()
         spec.optimizer_name = optimizer
     record_path = Path(output or Path("runs") / f"{spec.name}.h5")
-    record_path.parent.mkdir(parents=True, exist_ok=True)
     console = app.err() if as_json else app.out()
-    rows = []
-    with Live(_design_table(spec, rows), console=console, transient=as_json) as live:
+    rows, live = [], None
+    with ExitStack() as screen:         # the live table starts with the first evaluation
         def show(ev):
+            nonlocal live
             rows.append(ev)
+            if live is None:
+                live = screen.enter_context(Live(_design_table(spec, rows), console=console,
+                                                 transient=as_json))
             live.update(_design_table(spec, rows))
         try:
             outcome = run_design(spec, app.plugins, record_path, on_evaluation=show)

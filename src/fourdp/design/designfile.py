@@ -77,6 +77,7 @@ class DesignSpec:
     objectives: list[Objective] = field(default_factory=list)
     constraints: list = field(default_factory=list)      # problem.Constraint
     constraint_metrics: list = field(default_factory=list)
+    prefix: str = "design"          # where the [design] table sits in ``source`` (errors)
 
     @property
     def metrics(self) -> list:
@@ -161,7 +162,7 @@ def design_from_table(dt: Table, path: Path, plugins: Plugins, top: Table | None
                       target=target, tolerance=tolerance, optimizer=optimizer,
                       optimizer_name=opt_name, text=dt.text or "", overrides=overrides,
                       objectives=objectives, constraints=constraints,
-                      constraint_metrics=constraint_metrics)
+                      constraint_metrics=constraint_metrics, prefix=dt.prefix)
 
 
 def _objective(ot: Table, plugins: Plugins) -> Objective:

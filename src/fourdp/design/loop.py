@@ -2,24 +2,30 @@
 
 :func:`run_design` builds the model at each design point from the model file's tables
 (with the variables' paths set), runs the forward simulation, measures the metric on the
-final shape and lets the optimiser choose the next point. Every evaluation goes to the
-record as it is made. A target the bounds cannot reach ends with the closest design and
-``reached = False``, never with a silent "optimum".
+final shape and lets the optimiser choose the next point. The design is checked first
+(:func:`~fourdp.design.check.check_design`: the model at its start and bounds), before a
+record is opened. Every evaluation goes to the record as it is made — a temporary file
+beside it, which replaces the record only when the design has ended
+(:mod:`fourdp.atomic`), so a failed or interrupted design leaves an earlier record as it
+was. A target the bounds cannot reach ends with the closest design and ``reached =
+False``, never with a silent "optimum".
 """
 
 from __future__ import annotations
 
 import time
+from contextlib import ExitStack
 from dataclasses import dataclass
 from pathlib import Path
 
 import h5py
 import numpy as np
 
+from ..atomic import replacing
 from ..errors import SolverError, UserError
-from ..modelfile import build_model
 from ..plugins import Plugins, plugin_manager
-from . import paths, record
+from . import record
+from .check import check_design, model_at
 from .problem import DesignProblem, Evaluation, Simulated, variable_names
 from .sensitivity import metric_sensitivity, residual_sensitivity, simulate_with_sensitivities
 
@@ -74,10 +80,7 @@ class DesignSimulator:
 
     def model_at(self, x):
         """The model at design point x, built but not run."""
-        spec = self.spec
-        values = {p: v.scale * xi for v, xi in zip(spec.variables, x) for p in v.paths}
-        return build_model(paths.with_values(spec.model_data, values), spec.model_source,
-                           self._plugins)
+        return model_at(self.spec, x, self._plugins)
 
     def __call__(self, x, gradient: bool = False) -> Simulated:
         spec = self.spec
@@ -133,11 +136,22 @@ def run_design(spec, plugins: Plugins | None = None, record_path: str | Path | N
                on_evaluation=None, seed=None) -> DesignOutcome:
     """Run Algorithm 1. ``on_evaluation(ev)`` sees every evaluation (with
     ``ev.as_printed`` set); ``seed`` — evaluations of an earlier, interrupted run of the
-    same design — are replayed instead of simulated (:meth:`DesignProblem.seed`)."""
+    same design — are replayed instead of simulated (:meth:`DesignProblem.seed`).
+    ``record_path`` is replaced only by the complete record of this design."""
     plugins = plugins or plugin_manager()
     t0 = time.perf_counter()
+    check_design(spec, plugins)
+    with ExitStack() as files:
+        h5 = None
+        if record_path is not None:
+            h5 = files.enter_context(h5py.File(files.enter_context(replacing(record_path)),
+                                               "w"))
+        return _run(spec, plugins, h5, on_evaluation, seed, t0)
+
+
+def _run(spec, plugins: Plugins, h5: h5py.File | None, on_evaluation, seed,
+         t0: float) -> DesignOutcome:
     simulate = design_simulator(spec, plugins)
-    h5 = h5py.File(record_path, "w") if record_path is not None else None
     log = None
 
     def last_run(ev: Evaluation) -> bool:
@@ -173,36 +187,32 @@ def run_design(spec, plugins: Plugins | None = None, record_path: str | Path | N
                             constraints=list(spec.constraints))
     if seed:
         problem.seed(seed)
-    try:
-        out = spec.optimizer.run(problem)
-        best = problem.evaluate(out.x)           # cached: the optimiser's answer
-        if problem.best().objective < best.objective:
-            best = problem.best()
-        tolerances = [o.tolerance for o in spec.objectives] or [spec.tolerance]
-        reached = problem.reached(best, tolerances)
-        message = out.message
-        if not reached:
-            names = variable_names(spec.variables)
-            closest = ", ".join(f"{n} = {xi:.6g}" for n, xi in zip(names, best.x))
-            if len(spec.objectives) > 1 or spec.constraints or not out.converged:
-                metrics = best.metrics if best.metrics is not None else [best.metric]
-                got = ", ".join(f"{o.name} = {m:.6g} (target {o.target:g})"
-                                for o, m in zip(spec.objectives, metrics))
-                why = "" if out.converged else f" ({spec.optimizer_name} stopped: {out.message})"
-                message = (f"targets not reached within their tolerances{why}: the closest "
-                           f"design is {closest} with {got}")
-            else:
-                bounds = ", ".join(f"{v.path} in [{v.lower:g}, {v.upper:g}]"
-                                   for v in spec.variables)
-                message = (f"target {spec.metric_name} = {spec.target:g} "
-                           f"{type(spec.metric).unit} is out of reach for {bounds}: the closest "
-                           f"design is {closest} with {spec.metric_name} = {best.metric:.6g}")
-        outcome = DesignOutcome(best.x, best.metric, spec.target, problem.simulations,
-                                out.converged, reached, message,
-                                time.perf_counter() - t0, best, problem)
-        if h5 is not None and log is not None:
-            record.write_outcome(h5["design"], outcome)
-        return outcome
-    finally:
-        if h5 is not None:
-            h5.close()
+    out = spec.optimizer.run(problem)
+    best = problem.evaluate(out.x)           # cached: the optimiser's answer
+    if problem.best().objective < best.objective:
+        best = problem.best()
+    tolerances = [o.tolerance for o in spec.objectives] or [spec.tolerance]
+    reached = problem.reached(best, tolerances)
+    message = out.message
+    if not reached:
+        names = variable_names(spec.variables)
+        closest = ", ".join(f"{n} = {xi:.6g}" for n, xi in zip(names, best.x))
+        if len(spec.objectives) > 1 or spec.constraints or not out.converged:
+            metrics = best.metrics if best.metrics is not None else [best.metric]
+            got = ", ".join(f"{o.name} = {m:.6g} (target {o.target:g})"
+                            for o, m in zip(spec.objectives, metrics))
+            why = "" if out.converged else f" ({spec.optimizer_name} stopped: {out.message})"
+            message = (f"targets not reached within their tolerances{why}: the closest "
+                       f"design is {closest} with {got}")
+        else:
+            bounds = ", ".join(f"{v.path} in [{v.lower:g}, {v.upper:g}]"
+                               for v in spec.variables)
+            message = (f"target {spec.metric_name} = {spec.target:g} "
+                       f"{type(spec.metric).unit} is out of reach for {bounds}: the closest "
+                       f"design is {closest} with {spec.metric_name} = {best.metric:.6g}")
+    outcome = DesignOutcome(best.x, best.metric, spec.target, problem.simulations,
+                            out.converged, reached, message,
+                            time.perf_counter() - t0, best, problem)
+    if h5 is not None and log is not None:
+        record.write_outcome(h5["design"], outcome)
+    return outcome

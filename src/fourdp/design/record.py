@@ -1,8 +1,12 @@
 """The inverse-design record: every forward simulation, flushed to HDF5 as it is made.
 
-Written with h5py (resizable datasets, one row per evaluation, ``flush`` after each so
-a crash loses nothing), read back with :func:`open_design` as an xarray Dataset with dims
-(iteration, variable, node, axis); names and units come from :mod:`fourdp.schema`.
+Written with h5py (resizable datasets, one row per evaluation, ``flush`` after each), read
+back with :func:`open_design` as an xarray Dataset with dims (iteration, variable, node,
+axis); names and units come from :mod:`fourdp.schema`. ``studyctl design`` writes it to a
+temporary file beside the record's path that replaces the record only when the design
+has ended (:mod:`fourdp.atomic`): an earlier record survives a failed, interrupted or
+killed design (a killed one's rows stay in its ``.NAME.tmp-PID`` file until the next
+write of the same record removes it).
 
 Beside the first metric, every row keeps the full vector of metrics (objectives, then
 constraints; dim ``quantity``) and, for an evaluation with sensitivities, d(metrics)/dx,

@@ -64,7 +64,7 @@ from .. import schema
 from ..config import Table, load_toml
 from ..design import paths
 from ..design.designfile import FIELD_UNITS, DesignSpec, design_from_table
-from ..design.loop import design_simulator
+from ..design.check import check_design
 from ..design.record import header_attrs
 from ..errors import UserError
 from ..modelfile import ModelData
@@ -346,14 +346,13 @@ def _check_axes(axes: list[Axis], fixed: dict, sw: Table) -> None:
 
 
 def _check_cases(spec: StudySpec, plugins: Plugins, top: Table, sw: Table) -> None:
-    """Build every case's design and model (not simulated) before anything runs; a
-    failure names the case and the axis values that made it."""
+    """Build every case's design and its model at the start and bounds (not simulated)
+    before anything runs; a failure names the case and the axis values that made it."""
     for case in spec.cases:
         try:
             task = spec.task(case)
             dspec = task.design_spec(plugins)
-            x0 = [v.start() for v in dspec.variables]
-            model = design_simulator(dspec, plugins).model_at(x0).model
+            model = check_design(dspec, plugins).model
         except UserError as exc:
             where = sw if spec.axes else top
             raise where.error("axes" if spec.axes else None,

@@ -1,0 +1,60 @@
+"""``kill -9`` during ``studyctl design``: the record it would replace survives byte for
+byte (the new one is written beside it and renamed only when complete), and the next
+run removes the killed run's temporary file and writes a record equal to an
+uninterrupted run's. (The study records' kill -9 test: tests/study/test_resume.py.)"""
+
+from __future__ import annotations
+
+import random
+import shutil
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from fourdp.design.record import open_design
+
+ROOT = Path(__file__).resolve().parents[2]
+STUDYCTL = Path(sys.executable).with_name("studyctl")
+FILES = ("fig2_fixed.toml", "fig2c_forward.toml", "materials.toml", "calibrated.toml")
+
+
+def _design(d: Path) -> list[str]:
+    for name in FILES:
+        shutil.copy(ROOT / "studies" / name, d / name)
+    design = d / "fig2_fixed.toml"          # a finer mesh: long enough to be killed mid-run
+    text = design.read_text(encoding="utf-8")
+    design.write_text(text.replace("[[design.variables]]",
+                                   '[design.set]\n"mesh.nodes" = [41, 11]\n\n'
+                                   "[[design.variables]]", 1), encoding="utf-8")
+    return [str(STUDYCTL), "design", "fig2_fixed.toml", "-o", "rec.h5"]
+
+
+def test_kill_9_keeps_the_old_record_and_the_next_run_replaces_it(tmp_path):
+    command = _design(tmp_path)
+    subprocess.run(command, cwd=tmp_path, check=True, capture_output=True)
+    record = tmp_path / "rec.h5"
+    old = record.read_bytes()
+    rng = random.Random(17)
+    for _ in range(3):
+        proc = subprocess.Popen(command, cwd=tmp_path, stdout=subprocess.DEVNULL,
+                                stderr=subprocess.DEVNULL)
+        tmp = tmp_path / f".rec.h5.tmp-{proc.pid}"
+        t0 = time.monotonic()
+        while not tmp.exists() and proc.poll() is None and time.monotonic() - t0 < 60:
+            time.sleep(0.01)
+        time.sleep(rng.uniform(0.0, 1.5))
+        assert proc.poll() is None, "the design ended before it could be killed"
+        proc.kill()
+        proc.wait()
+        assert record.read_bytes() == old                 # untouched, still readable
+        assert open_design(record).sizes["iteration"] > 0
+    assert len(list(tmp_path.glob(".rec.h5.tmp-*"))) >= 1   # what kill -9 leaves
+    subprocess.run(command, cwd=tmp_path, check=True, capture_output=True)
+    assert list(tmp_path.glob(".rec.h5.tmp-*")) == []       # removed by the next write
+    (tmp_path / "old.h5").write_bytes(old)
+    new, first = open_design(record), open_design(tmp_path / "old.h5")
+    for name in ("design_value", "metric", "objective", "final_position"):
+        assert np.array_equal(new[name].values, first[name].values), name
