@@ -25,6 +25,9 @@ def load_toml(path: str | Path) -> "Table":
         text = path.read_text(encoding="utf-8")
     except FileNotFoundError:
         raise UserError("file not found", file=str(path)) from None
+    except UnicodeDecodeError as exc:
+        raise UserError(f"not UTF-8 text (byte {exc.start}: a binary file, or saved as UTF-16?);"
+                        " TOML files must be UTF-8", file=str(path)) from None
     except OSError as exc:
         raise UserError(f"cannot read file ({exc.strerror})", file=str(path)) from None
     try:
