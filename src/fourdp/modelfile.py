@@ -15,7 +15,9 @@ so an error in an included file names that file.
                  mirror_y (mm): optional, adds the part's mirror image across y = mirror_y
                  (a second body: two gripper fingers; node and element sets hold both)
     [mesh]       nodes = [nx, ny], element = "quad9" | "quad4" | "tri3";
-                 3D: nodes = [nx, ny, nz], element = "hex27" | "hex8", [model] width = z extent
+                 3D: nodes = [nx, ny, nz], element = "hex27" | "hex8", [model] width = z extent;
+                 a mesh whose simulation would not fit in memory is refused before it is
+                 built (:mod:`fourdp.memory`; FOURDP_MAX_MEMORY_GB overrides the limit)
     [materials.NAME]  model = a registered material kind, then that kind's fields
     [[subregions]]    material = NAME, elements = set name | { box = ... } | { fraction = ... }
                       (elements by centroid; after the layers, later entries win)
@@ -30,6 +32,7 @@ so an error in an included file names that file.
 from __future__ import annotations
 
 import difflib
+import math
 import re
 from contextlib import contextmanager
 from dataclasses import dataclass
@@ -44,6 +47,7 @@ from .fe.bodies import mirrored_pair
 from .fe.constraints import History, axis_index
 from .fe.mesh import Base, Mesh, strip_mesh
 from .fe.model import Model, SolverOptions
+from .memory import too_big
 from .plugins import Plugins, plugin_manager, plugin_paths_of
 
 ELEMENTS = ("quad9", "quad4", "tri3", "hex27", "hex8")
@@ -204,6 +208,9 @@ def build_model(data: dict, source: str | Path, plugins: Plugins | None = None) 
         raise mt.error("nodes", f"element {element!r} needs {3 if element in ELEMENTS_3D else 2} "
                        f"node counts, got {list(nodes)}")
     mt.finish()
+    problem = too_big(math.prod(nodes) * (1 if mirror_y is None else 2), element)
+    if problem:
+        raise mt.error("nodes", problem)
     with _field(mt, "nodes"):
         mesh = strip_mesh(length, [(n, t) for n, t, _ in layers], nodes=nodes, base=base,
                           element=element,
