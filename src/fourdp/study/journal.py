@@ -41,6 +41,7 @@ from pathlib import Path
 
 from ..atomic import fsync_dir, write_atomic
 from ..errors import UserError
+from .manifest import check_manifest
 
 MAGIC = b"4DPj"
 _FRAME = struct.Struct("<4sII")
@@ -128,11 +129,13 @@ class RunJournal:
         fsync_dir(self.dir.parent)
 
     def manifest(self) -> dict:
+        path = self.dir / "manifest.json"
         try:
-            return json.loads((self.dir / "manifest.json").read_text(encoding="utf-8"))
+            manifest = json.loads(path.read_text(encoding="utf-8"))
         except (OSError, ValueError) as exc:
             raise UserError(f"the run journal's manifest cannot be read ({exc}); start again "
                             "with --restart", file=str(self.dir)) from None
+        return check_manifest(manifest, str(path))
 
     # -- the writer's lock ------------------------------------------------------------------
     def lock(self) -> None:

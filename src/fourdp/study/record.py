@@ -49,9 +49,10 @@ from ..design.record import (_ROWS, OPTIONAL_ROWS, IterationLog, quantity_coords
                              row_attrs, row_dims)
 from ..errors import UserError
 from .journal import RunJournal
+from .manifest import FORMAT, check_manifest
 from .sweep import Axis
 
-FORMAT, FORMAT_VERSION = "fourdp-study", 1
+FORMAT_VERSION = 1
 STATUSES = ("pending", "running", "done", "failed")
 FINAL = ("done", "failed")
 #: journal row field → record dataset name
@@ -257,15 +258,19 @@ def read(path: str | Path) -> StudyRecord:
         if f.attrs.get("format") != FORMAT:
             raise UserError("not a fourdp study record (written by `studyctl run`)",
                             file=str(path))
-        manifest = json.loads(f["manifest"][()])
-        texts = {f["files"][k].attrs["path"]: f["files"][k][()] for k in f["files"]}
+        try:
+            manifest = check_manifest(json.loads(f["manifest"][()]), str(path))
+            texts = {f["files"][k].attrs["path"]: f["files"][k][()] for k in f["files"]}
+            groups = [f["cases"][c["key"]] for c in manifest["cases"]]
+        except (KeyError, ValueError) as exc:       # h5py: KeyError for a missing object
+            raise UserError(f"not a complete fourdp study record ({exc})",
+                            file=str(path)) from None
         for fi in manifest["files"]:
             t = texts.get(fi["path"], b"")
             fi["text"] = t.decode() if isinstance(t, bytes) else str(t)
         record = StudyRecord.new(manifest)
         record.sessions = json.loads(f.attrs.get("sessions", "[]"))
-        for case in record.cases:
-            g = f["cases"][case.key]
+        for case, g in zip(record.cases, groups):
             _read_case(g, case)
     record.source = "hdf5"
     return record

@@ -70,6 +70,7 @@ from ..errors import UserError
 from ..modelfile import ModelData
 from ..plugins import Plugins, plugin_manager, plugin_paths_of
 from . import sweep, tables
+from .manifest import FORMAT
 from .stages import Stage, parse_stages
 from .sweep import Axis, Case
 
@@ -143,7 +144,7 @@ class StudySpec:
         """Everything the record needs to describe the study without the files or plugins."""
         from .. import __version__
         return {
-            "format": "fourdp-study", "name": self.name, "study_file": self.source.name,
+            "format": FORMAT, "name": self.name, "study_file": self.source.name,
             "hash": self.hash, "files": self.files, "fourdp_version": __version__,
             "units": "mm, s, N, MPa", "axes": [a.to_json() for a in self.axes],
             "fixed": self.fixed, "table": self.table, "histories": self.histories,
