@@ -38,6 +38,10 @@ LENGTH_UNITS = {"mm": 1.0, "cm": 10.0, "m": 1000.0, "um": 1e-3, "µm": 1e-3, "in
 TIME_UNITS = {"s": 1.0, "ms": 1e-3, "min": 60.0, "h": 3600.0}
 REQUIRED_2D = ("time", "marker", "X", "Y", "x", "y")
 HDF5_SUFFIXES = (".nc", ".nc4", ".h5", ".hdf5", ".he5", ".cdf")
+#: tracked positions (marker × frame × trial) a diagnosis needs: one position is fitted
+#: exactly, so neither a fit's error nor the noise can be estimated; two — two markers
+#: of a frame with --noise, or one marker seen twice — leave something over
+MIN_TRACKED = 2
 
 
 @dataclass
@@ -416,7 +420,8 @@ def _text(v) -> str:
 
 
 def _checked(rec: Recording) -> Recording:
-    """Checks common to both formats: frames, markers seen at least once, finite refs."""
+    """Checks common to both formats: frames, markers seen at least once, finite refs,
+    enough tracked positions to estimate anything."""
     where = rec.source
     if rec.n_frames == 0 or rec.n_markers == 0:
         raise UserError("the recording has no frames or no markers", file=where)
@@ -432,4 +437,10 @@ def _checked(rec: Recording) -> Recording:
                         "fill in its track", file=where, field="x")
     if len(set(rec.markers)) != rec.n_markers:
         raise UserError("marker names must be unique", file=where, field="marker")
+    tracked = int(rec.observed.sum())
+    if tracked < MIN_TRACKED:
+        raise UserError(f"{tracked} tracked position (marker × frame × trial) is too few to "
+                        f"diagnose: at least {MIN_TRACKED} are needed — any explanation with "
+                        "as many parameters as one position has coordinates matches it "
+                        "exactly, and no noise level can be told from it", file=where)
     return rec
