@@ -7,8 +7,10 @@ Two ways to give the strain history u_i(t) along the local axes (engineering str
   slower (or faster) mode ``tau2`` with weight ``weight2`` = w (0 ≤ w ≤ 1, default 0:
   off) makes it u∞_i [(1 − w)(1 − e^(−t/τ)) + w (1 − e^(−t/τ₂))] — the same final strain,
   reached in two stages (e.g. a fast surface and a slow bulk uptake);
-* ``swelling = "table"``: a CSV of measurements (``time,u`` for isotropic swelling or
-  ``time,u_x,u_y,u_z``), linearly interpolated and held at its last value.
+* ``swelling = "table"``: measurements (``time,u`` for isotropic swelling or
+  ``time,u_x,u_y,u_z``), linearly interpolated and held at its last value — a CSV
+  ``file = "..."`` (relative to the model file), or inline rows ``table = [[t, u], ...]``
+  / ``[[t, u_x, u_y, u_z], ...]`` (s, strain; times strictly increasing).
 
 ``u_inf`` may be one number (the same on all local axes) or three.
 
@@ -89,8 +91,14 @@ class Hydrogel(fourdp.Material):
                       tau=table.number("tau", positive=True), tau2=tau2, weight2=weight2,
                       **common)
         else:
-            path = Path(base_dir) / table.string("file")
-            obj = cls(name, table=read_strain_table(path, table), **common)
+            if ("file" in table) == ("table" in table):
+                raise table.error("swelling", 'a strain table needs either file = "..." '
+                                  "(CSV) or table = [[t, u], ...] (inline), not both")
+            if "table" in table:
+                strains = inline_strain_table(table)
+            else:
+                strains = read_strain_table(Path(base_dir) / table.string("file"), table)
+            obj = cls(name, table=strains, **common)
         table.finish()
         return obj
 
@@ -103,6 +111,31 @@ class Hydrogel(fourdp.Material):
         else:
             d.update(swelling="table", samples=len(self.table[0]))
         return d
+
+
+def inline_strain_table(table) -> tuple[np.ndarray, np.ndarray]:
+    """``table = [[t, u], ...]`` or ``[[t, u_x, u_y, u_z], ...]``: at least two rows of
+    numbers, one width, times strictly increasing."""
+    rows = table.raw("table")
+    if not (isinstance(rows, list) and len(rows) >= 2 and all(
+            isinstance(r, list) and len(r) in (2, 4) and all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) for v in r)
+            for r in rows)):
+        raise table.error("table", "must be at least two rows [t, u] or [t, u_x, u_y, u_z] "
+                          "of numbers")
+    if len({len(r) for r in rows}) != 1:
+        raise table.error("table", "every row needs the same number of values")
+    data = np.array(rows, float)
+    if not np.all(np.isfinite(data)):
+        raise table.error("table", "values must be finite")
+    if np.any(np.diff(data[:, 0]) <= 0):
+        k = int(np.flatnonzero(np.diff(data[:, 0]) <= 0)[0]) + 1
+        raise table.error("table", f"times (first column) must be strictly increasing "
+                          f"(row {k + 1})")
+    if np.any(data[:, 1:] <= -1.0):
+        raise table.error("table", "strains must be > -1")
+    strains = np.repeat(data[:, 1:2], 3, axis=1) if data.shape[1] == 2 else data[:, 1:]
+    return data[:, 0], strains
 
 
 def read_strain_table(path: Path, table) -> tuple[np.ndarray, np.ndarray]:
