@@ -1,5 +1,6 @@
-"""Built-in physics terms (``[[terms]]`` in a model file): springs, frictionless contact
-with rigid obstacles (plane, circle / cylinder) and 2D self-contact.
+"""Built-in physics terms (``[[terms]]`` in a model file): springs, a compliant rigid
+jaw, a buoyancy body force, frictionless contact with rigid obstacles (plane, circle /
+cylinder) and 2D self-contact.
 
     [[terms]]
     kind = "springs"            # a compliant clamp: nodes tied to their place by springs
@@ -7,10 +8,28 @@ with rigid obstacles (plane, circle / cylinder) and 2D self-contact.
     stiffness = [50.0, 50.0]    # N/mm per node and axis (0 leaves an axis free)
 
     [[terms]]
+    kind = "rigid_jaw"          # the nodes move together as one jaw on a compliant mount
+    nodes = "left"
+    stiffness = 20.0            # N/mm: the jaw's translational stiffness (total)
+    rotational = 500.0          # N·mm/rad: its rotational stiffness about the nodes' centroid
+    penalty = 1e4               # N/mm per node, optional: how stiffly the nodes keep to
+                                # the jaw's rigid motion (default 1000 × E_max × width)
+    # grip = 20.0               # N/mm, instead of penalty: a compliant grip, springs of
+                                # grip × the node's share of the face on each node
+
+    [[terms]]
+    kind = "buoyancy"           # a part immersed in a fluid: the displaced fluid's weight
+    fluid_density = 1.0e-9      # tonne/mm³ (water)
+    g = [0.0, -9810.0]          # mm/s², the gravity the fluid feels (the buoyancy is −ρ_f g)
+
+    [[terms]]
     kind = "rigid_plane"        # a frictionless rigid floor/wall, penalty contact
     point = [0.0, -5.0]         # mm, a point of the plane
     normal = [0.0, 1.0]         # pointing into the allowed side
     stiffness = 100.0           # N/mm per node in contact
+    # foundation = 50.0         # N/mm³, instead of stiffness (2D): an elastic floor, each
+                                # boundary node k_f × its tributary area (default nodes:
+                                # the part's boundary)
 
     [[terms]]
     kind = "rigid_circle"       # a frictionless rigid disc (2D) / cylinder (3D)
@@ -25,7 +44,7 @@ with rigid obstacles (plane, circle / cylinder) and 2D self-contact.
     exclude = 6.0               # mm, optional: as-printed neighbours that never touch
     depth = 2.0                 # mm, optional: deepest penetration still seen as contact
 
-Every contact term is a penalty: the penetration left is force / stiffness, so pick the
+The jaw and the buoyancy are linear in u (a constant tangent). Every contact term is a penalty: the penetration left is force / stiffness, so pick the
 stiffness from the force expected and the penetration allowed.
 """
 
@@ -75,13 +94,213 @@ class NodalSprings(Term):
         return 0.5 * float(np.sum(self.k * u[self.dofs] ** 2))
 
 
+class RigidJaw(Term):
+    """A clamp as one rigid jaw on a compliant mount: the listed nodes follow a rigid
+    motion of small rotation, u_i = t + θ × r_i (r_i = X_i − X_c from the clamped face's
+    centroid; θ a scalar about z in 2D, a vector in 3D), resisted by a translational
+    spring k_t (N/mm, total) and a rotational spring k_θ (N·mm/rad, the same about every
+    axis):
+
+        E(u) = ½ k_t |t|² + ½ k_θ |θ|² + ½ Σ_i k_i |u_i − (t + θ × r_i)|²
+
+    with (t, θ) the weighted least-squares rigid motion of the nodes' displacements
+    (weights w_i: each node's share of the face — in 2D, when the nodes lie on a line, its
+    tributary length; else equal), i.e. the w-orthogonal projection P onto the rigid
+    modes, so E = ½ uᵀ K u with the constant tangent
+    K = Lᵀ diag(k_t, k_θ) L + (I − P)ᵀ diag(k_i) (I − P), L the projection's
+    coefficients. The resultant force and moment (about X_c) the nodes put on the jaw
+    are exactly k_t t and k_θ θ. k_i keeps the nodes on the rigid motion: by default
+    ``penalty`` = 1000 × E_max × width per node (2D; 3D: × the mean element size), well
+    above an element's own stiffness; ``grip`` = G (N/mm) instead gives k_i = G w_i, a
+    compliant grip (a Winkler pad) in which the face can slide and deform. With G = k_t
+    and k_θ = k_t Σ w_i |r_i|² (2D) it is exactly a bed of springs k_t w_i on every node
+    and axis (``springs``). The jaw feels only the net force and moment the part puts on
+    it, so with no load on the part (swelling alone) it does not move: only the grip's
+    compliance shows then.
+    """
+
+    kind = "rigid_jaw"
+
+    @classmethod
+    def from_table(cls, table, select_nodes):
+        nodes = select_nodes(table, "nodes")
+        k_t = table.number("stiffness", nonnegative=True)
+        k_r = table.number("rotational", nonnegative=True)
+        k_p = table.number("penalty", None, positive=True)
+        grip = table.number("grip", None, positive=True)
+        if k_p is not None and grip is not None:
+            raise table.error("grip", "give penalty (per node) or grip (total), not both")
+        table.finish()
+        return cls(nodes, k_t, k_r, k_p, grip)
+
+    def __init__(self, nodes, stiffness, rotational, penalty=None, grip=None):
+        if stiffness < 0 or rotational < 0:
+            raise UserError(f"stiffness and rotational must be >= 0, got {stiffness:g}, "
+                            f"{rotational:g}")
+        if penalty is not None and penalty <= 0:
+            raise UserError(f"penalty must be > 0, got {penalty:g}")
+        if grip is not None and grip <= 0:
+            raise UserError(f"grip must be > 0, got {grip:g}")
+        if penalty is not None and grip is not None:
+            raise UserError("give penalty (per node) or grip (total), not both")
+        self.nodes = np.unique(np.asarray(nodes, dtype=np.int64))
+        if self.nodes.size == 0:
+            raise UserError("rigid_jaw: nodes selects no node")
+        self.stiffness = float(stiffness)
+        self.rotational = float(rotational)
+        self.penalty = None if penalty is None else float(penalty)
+        self.grip = None if grip is None else float(grip)
+        # a support when it holds every rigid-body mode of the part
+        self.supports = self.stiffness > 0 and self.rotational > 0
+
+    @staticmethod
+    def face_weights(X: np.ndarray) -> np.ndarray:
+        """Each node's share of the clamped face (summing to 1): in 2D, nodes on a line
+        get their tributary length (half the distance to each neighbour along it), other
+        sets (an area of nodes, a 3D face) equal shares."""
+        n = len(X)
+        w = np.full(n, 1.0 / n)
+        if n < 2 or X.shape[1] != 2:
+            return w
+        r = X - X.mean(axis=0)
+        _, sv, vt = np.linalg.svd(r, full_matrices=False)
+        if sv[0] <= 0 or sv[1] > 1e-9 * sv[0]:
+            return w
+        s = r @ vt[0]
+        order = np.argsort(s)
+        gaps = np.diff(s[order])
+        length = np.zeros(n)
+        length[order[:-1]] += 0.5 * gaps
+        length[order[1:]] += 0.5 * gaps
+        return length / length.sum() if length.sum() > 0 else w
+
+    @staticmethod
+    def rigid_modes(r: np.ndarray) -> np.ndarray:
+        """(n·dim, m) rigid modes of points r (n, dim) from their centroid: the dim
+        translations, then the rotations (z in 2D; x, y, z in 3D), node-major rows."""
+        n, dim = r.shape
+        cols = []
+        for a in range(dim):
+            c = np.zeros((n, dim))
+            c[:, a] = 1.0
+            cols.append(c.ravel())
+        if dim == 2:
+            cols.append(np.column_stack([-r[:, 1], r[:, 0]]).ravel())
+        else:
+            for a in range(3):
+                e = np.zeros(3)
+                e[a] = 1.0
+                cols.append(np.cross(e, r).ravel())
+        return np.column_stack(cols)
+
+    def setup(self, model):
+        super().setup(model)
+        dim = self.dim
+        X = self.X[self.nodes]
+        self.weights = self.face_weights(X)
+        self.center = self.weights @ X
+        r = X - self.center
+        Q = self.rigid_modes(r)
+        Wd = np.repeat(self.weights, dim)                       # per dof
+        G = Q.T @ (Wd[:, None] * Q)
+        self.L = np.linalg.pinv(G, rcond=1e-10) @ (Q.T * Wd[None, :])   # u_loc → (t, θ)
+        P = Q @ self.L
+        if self.grip is not None:
+            self.k_p = self.grip * self.weights                 # N/mm per node
+        elif self.penalty is None:
+            E = max((m.E for m in model.materials), default=1.0)
+            if dim == 2:
+                size = model.width
+            else:
+                size = float(np.prod(np.ptp(model.mesh.X, axis=0)) / model.mesh.n_elements) ** (1 / 3)
+            self.k_p = 1e3 * E * size
+        else:
+            self.k_p = self.penalty
+        springs = np.array([self.stiffness] * dim + [self.rotational] * (Q.shape[1] - dim))
+        kd = np.broadcast_to(np.repeat(np.broadcast_to(self.k_p, self.nodes.shape), dim),
+                             (P.shape[0],))
+        D = np.eye(P.shape[0]) - P
+        K = self.L.T @ (springs[:, None] * self.L) + D.T @ (kd[:, None] * D)
+        self.K = 0.5 * (K + K.T)
+        self.dofs = (self.nodes[:, None] * dim + np.arange(dim)[None]).ravel()
+        nd = self.dofs.size
+        self._rows = np.repeat(self.dofs, nd)
+        self._cols = np.tile(self.dofs, nd)
+        self._vals = self.K.ravel()
+
+    def motion(self, u):
+        """(t (dim,), θ (scalar in 2D, (3,) in 3D)): the jaw's least-squares rigid motion."""
+        c = self.L @ u[self.dofs]
+        return c[:self.dim], (c[2] if self.dim == 2 else c[3:])
+
+    def evaluate(self, u, t):
+        R = np.zeros_like(u)
+        R[self.dofs] = self.K @ u[self.dofs]
+        return R, self._rows, self._cols, self._vals
+
+    def energy(self, u, t):
+        v = u[self.dofs]
+        return 0.5 * float(v @ self.K @ v)
+
+    def summary(self, u, t):
+        tr, th = self.motion(u)
+        return {"translation_mm": np.asarray(tr).tolist(),
+                "rotation_rad": np.asarray(th).tolist() if np.ndim(th) else float(th),
+                "force_N": (self.stiffness * np.asarray(tr)).tolist()}
+
+
+class Buoyancy(Term):
+    """The weight of the fluid a fully immersed part displaces, pushing it up: a uniform
+    body force b = −ρ_f g per unit volume (ρ_f the fluid density, tonne/mm³; g the
+    gravity, mm/s²) over every element, integrated with the element's shape functions as
+    gravity is (the consistent load of a unit density times −ρ_f g). With a ``gravity``
+    load of the same g, each material then feels (ρ_i − ρ_f) g. A dead load: R = −f,
+    no tangent. The fluid's drag and added mass are left out."""
+
+    kind = "buoyancy"
+
+    @classmethod
+    def from_table(cls, table, select_nodes):
+        rho = table.number("fluid_density", nonnegative=True)
+        g = table.vector("g")
+        table.finish()
+        return cls(rho, g)
+
+    def __init__(self, fluid_density, g):
+        if fluid_density < 0:
+            raise UserError(f"fluid_density must be >= 0, got {fluid_density:g}")
+        self.fluid_density = float(fluid_density)
+        self.g = np.asarray(g, float)
+
+    def setup(self, model):
+        super().setup(model)
+        if self.g.size != self.dim:
+            raise UserError(f"g needs {self.dim} components for a {self.dim}D model")
+        geo = model.geometry
+        # ∫ N_a dV per node (mm³): the consistent volume of each node
+        vol = np.einsum("qa,eq->ea", geo.N, geo.wdet)
+        nodal = np.zeros(model.mesh.n_nodes)
+        np.add.at(nodal, model.mesh.conn, vol)
+        self.volume = nodal
+        self.force = (-self.fluid_density * nodal[:, None] * self.g[None, :]).ravel()
+
+    def evaluate(self, u, t):
+        return -self.force.copy(), np.zeros(0, np.int64), np.zeros(0, np.int64), np.zeros(0)
+
+    def energy(self, u, t):
+        return -float(self.force @ u)
+
+    def summary(self, u, t):
+        return {"buoyancy_N": self.force.reshape(-1, self.dim).sum(axis=0).tolist()}
+
+
 class _Obstacle(Term):
     """A frictionless rigid obstacle, penalty contact on the listed nodes (default all).
 
     Subclasses give the signed distance of points from the obstacle (``_gap``: gaps,
     unit normals into the free side, gap Hessians); each node with gap g ≤ 0 feels the
     force k·|g| along the normal (the gradient of ½ k g²). The penetration left is of the
-    order of force / k.
+    order of force / k. ``k`` is one number, or one per listed node (``self.k``).
     """
 
     def __init__(self, stiffness, nodes=None):
@@ -94,6 +313,7 @@ class _Obstacle(Term):
         super().setup(model)
         self.nodes = np.arange(model.mesh.n_nodes) if self.nodes is None else self.nodes
         self.body = bodies(model.mesh)
+        self.k = self.stiffness
 
     def _gap(self, x):
         raise NotImplementedError
@@ -104,11 +324,19 @@ class _Obstacle(Term):
 
     def evaluate(self, u, t):
         x = self.X[self.nodes] + u.reshape(-1, self.dim)[self.nodes]
-        return node_obstacle(self.nodes, *self._gap(x), self.stiffness, u.size)
+        g, n, H = self._gap(x)
+        if np.ndim(self.k) == 0:
+            return node_obstacle(self.nodes, g, n, H, self.k, u.size)
+        # one stiffness per node: the unit-stiffness penalty, scaled node by node
+        on = g <= 0
+        R, rows, cols, vals = node_obstacle(self.nodes[on], g[on], n[on], H[on], 1.0, u.size)
+        k = self.k[on]
+        R.reshape(-1, self.dim)[self.nodes[on]] *= k[:, None]
+        return R, rows, cols, vals * np.repeat(k, self.dim * self.dim)
 
     def energy(self, u, t):
         g = np.minimum(self.gaps(u), 0.0)
-        return 0.5 * self.stiffness * float(np.sum(g * g))
+        return 0.5 * float(np.sum(self.k * g * g))
 
     def contact(self, u, t=0.0) -> dict:
         """What the obstacle feels at displacement u: ``force`` (N, the sum of the contact
@@ -135,7 +363,13 @@ class _Obstacle(Term):
 
 class RigidPlane(_Obstacle):
     """A frictionless rigid half-space {x : (x − p)·n ≥ 0}: gap g = (X + u − p)·n,
-    tangent k n nᵀ."""
+    tangent k n nᵀ.
+
+    ``foundation`` = k_f (N/mm³, 2D) instead of ``stiffness``: an elastic floor (a
+    Winkler foundation), each node's penalty k_f × its tributary area on the part's
+    boundary (half of each adjacent boundary segment's length × the model's width), so
+    the floor's pressure is k_f × the penetration whatever the mesh; the nodes default
+    to the boundary's."""
 
     kind = "rigid_plane"
 
@@ -145,24 +379,58 @@ class RigidPlane(_Obstacle):
         normal = table.vector("normal", length=len(point))
         if not np.any(normal):
             raise table.error("normal", "must not be the zero vector")
-        k = table.number("stiffness", positive=True)
+        if ("stiffness" in table) == ("foundation" in table):
+            raise table.error("stiffness", "give stiffness = ... (N/mm per node) or "
+                              "foundation = ... (N/mm³), one of them")
+        k = table.number("stiffness", None, positive=True)
+        k_f = table.number("foundation", None, positive=True)
         nodes = select_nodes(table, "nodes") if "nodes" in table else None
         table.finish()
-        return cls(point, normal, k, nodes)
+        return cls(point, normal, k, nodes, foundation=k_f)
 
-    def __init__(self, point, normal, stiffness, nodes=None):
-        super().__init__(stiffness, nodes)
+    def __init__(self, point, normal, stiffness=None, nodes=None, foundation=None):
+        if (stiffness is None) == (foundation is None):
+            raise UserError("rigid_plane needs stiffness (N/mm per node) or foundation "
+                            "(N/mm³), one of them")
+        if foundation is not None and foundation <= 0:
+            raise UserError(f"foundation must be > 0, got {foundation:g}")
+        super().__init__(1.0 if stiffness is None else stiffness, nodes)
+        self.foundation = None if foundation is None else float(foundation)
         n = np.asarray(normal, float)
         self.normal = n / np.linalg.norm(n)
         self.point = np.asarray(point, float)
 
     def setup(self, model):
+        if self.foundation is not None and self.nodes is None:
+            if model.mesh.dim != 2:
+                raise UserError("rigid_plane: foundation is implemented in 2D only; give "
+                                "stiffness (N/mm per node) in 3D")
+            self.nodes = np.unique(boundary_segments(model.mesh))
         super().setup(model)
         if self.point.size != self.dim:
             raise UserError(f"point needs {self.dim} coordinates for a {self.dim}D model")
+        if self.foundation is not None:
+            if self.dim != 2:
+                raise UserError("rigid_plane: foundation is implemented in 2D only; give "
+                                "stiffness (N/mm per node) in 3D")
+            area = tributary_areas(model.mesh, model.width)
+            self.area = area[self.nodes]
+            self.k = self.foundation * self.area
 
     def _gap(self, x):
         return plane_gap(x, self.point, self.normal)
+
+
+def tributary_areas(mesh, width: float = 1.0) -> np.ndarray:
+    """Each node's tributary area (mm²) on a 2D part's boundary: half the length of each
+    boundary segment it ends (quadratic edges: two segments through the mid-node) ×
+    ``width``; zero inside. They sum to the perimeter × width."""
+    seg = boundary_segments(mesh)
+    length = np.linalg.norm(mesh.X[seg[:, 1]] - mesh.X[seg[:, 0]], axis=1)
+    area = np.zeros(mesh.n_nodes)
+    np.add.at(area, seg[:, 0], 0.5 * length * width)
+    np.add.at(area, seg[:, 1], 0.5 * length * width)
+    return area
 
 
 class RigidCylinder(_Obstacle):
@@ -334,4 +602,4 @@ class SelfContact(Term):
 
 @fourdp.hookimpl
 def fourdp_register_terms():
-    return [NodalSprings, RigidPlane, RigidCylinder, SelfContact]
+    return [NodalSprings, RigidJaw, Buoyancy, RigidPlane, RigidCylinder, SelfContact]

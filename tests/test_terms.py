@@ -1,4 +1,5 @@
-"""Physics terms (springs, rigid plane and circle, self-contact) against closed forms,
+"""Physics terms (springs, rigid jaw, buoyancy, rigid plane — with a foundation modulus —
+and circle, self-contact) against closed forms,
 finite differences, force balance and an interpenetration measure independent of the
 contact search (fourdp.fe.contact.interpenetration, itself checked in
 tests/fe/test_contact.py)."""
@@ -21,6 +22,8 @@ Springs = PLUGINS.terms.get("springs")
 Plane = PLUGINS.terms.get("rigid_plane")
 Circle = PLUGINS.terms.get("rigid_circle")
 SelfContact = PLUGINS.terms.get("self_contact")
+Jaw = PLUGINS.terms.get("rigid_jaw")
+Buoyancy = PLUGINS.terms.get("buoyancy")
 STUDIES = Path(__file__).resolve().parents[1] / "studies"
 
 
@@ -64,6 +67,9 @@ def test_rigid_plane_carries_the_load_by_penetration_force_balance():
     lambda mesh: Springs(mesh.node_set("left"), [3.0, 0.0]),
     lambda mesh: Plane([0.0, 0.3], [0.2, 1.0], 50.0),
     lambda mesh: Circle([2.0, -1.0], 1.5, 40.0),
+    lambda mesh: Jaw(mesh.node_set("left"), 3.0, 7.0),
+    lambda mesh: Jaw(mesh.node_set("bottom"), 0.5, 20.0, grip=2.0),
+    lambda mesh: Plane([0.0, 0.3], [0.2, 1.0], None, foundation=30.0),
 ])
 def test_term_tangent_matches_finite_differences(make):
     """The tangent triplets equal the central difference of the term residual."""
@@ -361,3 +367,168 @@ def test_mirror_plane_through_the_part_is_a_one_line_error(tmp_path):
     data["geometry"]["mirror_y"] = -1.0
     mesh = build_model(data, tmp_path / "m.toml", PLUGINS).model.mesh
     assert mesh.n_nodes == 2 * 15 and mesh.X[:, 1].min() == pytest.approx(-3.0)
+
+
+# --- the rigid jaw ------------------------------------------------------------------------
+
+def _cantilever(k_t, k_r, nodes=(21, 5), **jaw):
+    """A 20 × 2 mm elastic strip (plane stress) held at its left face by a rigid jaw."""
+    mesh = fourdp.strip_mesh(20.0, [("a", 2.0)], nodes=nodes)
+    model = fourdp.Model(mesh, plane="stress")
+    model.set_subregion("a", fourdp.Material("a", E=100.0, nu=0.3))
+    jaw_term = Jaw(mesh.node_set("left"), k_t, k_r, **jaw)
+    model.add_term(jaw_term)
+    return mesh, model, jaw_term
+
+
+def test_rigid_jaw_turns_by_moment_over_stiffness_and_moves_by_force_over_stiffness():
+    """A couple M at the free end of a strip held by the jaw: the jaw's face turns by
+    θ = M/k_θ and does not translate; a pull F along the strip: it translates by F/k_t
+    and does not turn. The face stays a rigid line (its nodes' deviation from the rigid
+    motion ≪ the motion), and the jaw supports the part on its own."""
+    k_t, k_r = 40.0, 300.0
+    mesh, model, jaw = _cantilever(k_t, k_r)
+    top, bottom = mesh.node_set("right_top"), mesh.node_set("right_bottom")
+    f = 0.05                                            # N: a couple of f·h = 0.1 N·mm
+    model.add_nodal_force(top, [f, 0.0])
+    model.add_nodal_force(bottom, [-f, 0.0])
+    r = model.simulate([0.0, 1.0])
+    assert not r.stats["auto_support"]
+    u = r.displacements[-1].ravel()
+    t, theta = jaw.motion(u)
+    M = -f * 2.0                                        # about z: r × F = −h f (clockwise)
+    assert theta == pytest.approx(M / k_r, rel=1e-3)
+    assert np.abs(t).max() < 1e-3 * abs(theta) * 2.0
+    face = u.reshape(-1, 2)[jaw.nodes]
+    rigid = t + theta * np.column_stack([-(mesh.X[jaw.nodes, 1] - jaw.center[1]),
+                                         mesh.X[jaw.nodes, 0] - jaw.center[0]])
+    assert np.abs(face - rigid).max() < 1e-3 * np.abs(rigid).max()
+
+    mesh, model, jaw = _cantilever(k_t, k_r)
+    right = mesh.node_set("right")
+    F = 0.4
+    model.add_nodal_force(right, [F / right.size, 0.0])
+    r = model.simulate([0.0, 1.0])
+    t, theta = jaw.motion(r.displacements[-1].ravel())
+    assert t[0] == pytest.approx(F / k_t, rel=1e-6) and abs(t[1]) < 1e-9
+    assert abs(theta) < 1e-9
+
+
+def test_rigid_jaw_with_a_compliant_grip_is_a_bed_of_springs():
+    """grip = k_t and k_θ = k_t Σ w |r|²: the jaw's tangent is a bed of springs k_t w_i
+    on every node and axis (``springs``), exactly, w_i the nodes' tributary shares of the
+    face (quad9 end face of 5 nodes: 1/8, 1/4, 1/4, 1/4, 1/8); a stiffer rotation only
+    adds to the rotational mode."""
+    mesh, model, jaw = _cantilever(6.0, 0.0, grip=6.0)
+    assert np.allclose(jaw.weights, [0.125, 0.25, 0.25, 0.25, 0.125])
+    r = mesh.X[jaw.nodes] - jaw.center
+    arm2 = float(jaw.weights @ np.sum(r * r, axis=1))
+    mesh, model, jaw = _cantilever(6.0, 6.0 * arm2, grip=6.0)
+    assert np.allclose(jaw.K, np.diag(np.repeat(6.0 * jaw.weights, 2)), atol=1e-12)
+    mesh, model, stiff = _cantilever(6.0, 1e3, grip=6.0)
+    mode = np.column_stack([-r[:, 1], r[:, 0]]).ravel()
+    # the extra (1e3 − k_t Σw r²) θ²/2, θ the weighted fit of the mode: θ(mode) = 1
+    theta = stiff.L[2]
+    assert np.allclose(stiff.K - jaw.K, (1e3 - 6.0 * arm2) * np.outer(theta, theta), atol=1e-9)
+    assert theta @ mode == pytest.approx(1.0)
+
+
+def test_rigid_jaw_in_3d_turns_about_each_axis_by_moment_over_stiffness():
+    """3D (hex8 box, jaw on its left face): a torque about x (twisting the strip) and one
+    about y, each turns the jaw by M/k_θ about that axis only."""
+    mesh = fourdp.strip_mesh(6.0, [("a", 1.0)], nodes=(7, 3, 3), element="hex8", width=1.0)
+    k_r = 50.0
+    for axis in (0, 1):
+        model = fourdp.Model(mesh)
+        model.set_subregion("a", fourdp.Material("a", E=100.0, nu=0.3))
+        jaw = Jaw(mesh.node_set("left"), 20.0, k_r)
+        model.add_term(jaw)
+        right = mesh.node_set("right")
+        rr = mesh.X[right] - mesh.X[right].mean(axis=0)
+        e = np.zeros(3)
+        e[axis] = 1.0
+        # forces e × r / Σ|e × r|² on the right face: a pure torque of 0.01 N·mm about e
+        arm = np.cross(e, rr)
+        force = 0.01 * arm / np.sum(arm * arm)
+        for node, fn in zip(right, force):
+            model.add_nodal_force([node], fn)
+        res = model.simulate([0.0, 1.0])
+        t, theta = jaw.motion(res.displacements[-1].ravel())
+        assert theta[axis] == pytest.approx(0.01 / k_r, rel=2e-3)
+        assert np.abs(np.delete(theta, axis)).max() < 1e-3 * abs(theta[axis])
+
+
+def test_a_jaw_feels_only_net_loads_so_swelling_alone_does_not_move_it():
+    """The clamped bilayer of the diagnosis proofs (swelling, no load) on a soft rigid
+    jaw moves as on its fixed clamp: the part puts no net force or moment on its
+    support, so the jaw's compliance cannot show without a load."""
+    root = Path(__file__).resolve().parent
+    data = read_model_data(root / "data" / "diagnose_bilayer.toml")
+    fixed = build_model(data, root / "data" / "m.toml", PLUGINS)
+    clamp = data["constraints"][0]
+    data["constraints"] = []
+    data["terms"] = [{"kind": "rigid_jaw", "nodes": clamp["nodes"], "stiffness": 0.5,
+                      "rotational": 2.0}]
+    jaw = build_model(data, root / "data" / "m.toml", PLUGINS)
+    times = [0.0, 5.0, 20.0]
+    a = fixed.model.simulate(times, fixed.options).displacements[-1]
+    b = jaw.model.simulate(times, jaw.options).displacements[-1]
+    assert np.abs(a).max() > 5.0 and np.abs(a - b).max() < 2e-3
+    t, theta = jaw.model.terms[0].motion(b.ravel())
+    assert np.abs(t).max() < 1e-3 and abs(theta) < 1e-4
+
+
+# --- buoyancy ------------------------------------------------------------------------------
+
+def test_buoyancy_is_the_displaced_fluids_weight_and_cancels_gravity_at_equal_density():
+    """The buoyancy on a 4 × 1 mm block (width 3 mm): ρ_f g V upward in total; with a
+    gravity load of the same g and ρ_f = ρ the nodal forces cancel node by node; with
+    ρ_f = 0 nothing is added."""
+    mesh = fourdp.strip_mesh(4.0, [("a", 1.0)], nodes=(9, 5))
+    model = fourdp.Model(mesh, width=3.0)
+    model.set_subregion("a", fourdp.Material("a", E=10.0, nu=0.3, density=1.3e-9))
+    model.add_gravity([0.0, -9810.0])
+    term = Buoyancy(1.3e-9, [0.0, -9810.0])
+    model.add_term(term)
+    R = term.evaluate(np.zeros(mesh.n_dofs), 0.0)[0]
+    assert (-R).reshape(-1, 2).sum(axis=0) == pytest.approx([0.0, 1.3e-9 * 9810.0 * 12.0],
+                                                            rel=1e-12)
+    assert np.allclose(model.external_force(0.0) - R, 0.0, atol=1e-20)
+    air = Buoyancy(0.0, [0.0, -9810.0])
+    air.setup(model)
+    assert not np.any(air.evaluate(np.zeros(mesh.n_dofs), 0.0)[0])
+
+
+# --- a floor of given foundation modulus -------------------------------------------------
+
+def test_tributary_areas_sum_to_the_faces_and_the_foundation_sinks_by_pressure_over_modulus():
+    """Tributary areas (width 2 mm): the bottom-face nodes' shares sum to L × width, all
+    of them to the perimeter × width. A stiff block pressed on a soft floor of modulus
+    k_f by its weight sinks by p/k_f (p the weight over L × width), up to the end faces'
+    share of the two corner nodes (Δy/2 each: p/k_f · L/(L + Δy)), whatever the node
+    count — a per-node stiffness would sink by the node count's inverse."""
+    from fourdp_plugins.terms import tributary_areas
+    L, h, w = 8.0, 1.0, 2.0
+    sinks = []
+    for nodes in ((9, 3), (33, 5)):
+        mesh = fourdp.strip_mesh(L, [("a", h)], nodes=nodes)
+        area = tributary_areas(mesh, w)
+        bottom = mesh.node_set("bottom")
+        dx = L / (nodes[0] - 1)
+        interior = bottom[(mesh.X[bottom, 0] > 0) & (mesh.X[bottom, 0] < L)]
+        assert np.allclose(area[interior], dx * w)
+        assert area[interior].sum() + 2 * (dx / 2) * w == pytest.approx(L * w)   # + corners' halves
+        assert area.sum() == pytest.approx(2 * (L + h) * w)
+        model = fourdp.Model(mesh, plane="stress", width=w)
+        model.set_subregion("a", fourdp.Material("a", E=1e4, nu=0.3, density=1e-6))
+        model.fix(mesh.node_set("left_bottom"), [0])
+        model.add_gravity([0.0, -9810.0])
+        k_f = 0.05
+        model.add_term(Plane([0.0, 0.0], [0.0, 1.0], None, foundation=k_f))
+        u = model.simulate([0.0, 1.0]).displacements[-1]
+        p = 1e-6 * 9810.0 * L * h * w / (L * w)
+        dy = h / (nodes[1] - 1)
+        sink = -u[interior, 1].mean()
+        assert sink == pytest.approx(p / k_f * L / (L + dy), rel=2e-3)
+        sinks.append(sink)
+    assert abs(sinks[1] / (p / k_f) - 1) < 0.04 and abs(sinks[0] / (p / k_f) - 1) < 0.07
