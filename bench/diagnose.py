@@ -51,13 +51,18 @@ def cases(nodes) -> list[ConcealedCase]:
     plus the control; every truth on the mesh ``nodes``."""
     spec = [
         ("control", ()),
-        ("gravity", (("gravity", {"g": 9810.0}),)),
-        ("clamp_compliance", (("clamp_compliance", {"stiffness": 2.0}),)),
+        ("gravity", (("gravity", {"fluid_density": 0.0}),)),
+        # rotational: what the 2 N/mm grip alone gives about the clamped face's centroid
+        # (2 N/mm × Σ w |r|² = 16.3 mm², w the nodes' tributary shares); without a load
+        # on the part the jaw's rotation does not show (only the grip's stiffness does)
+        ("clamp_compliance", (("clamp_compliance", {"stiffness": 2.0, "rotational": 32.5}),)),
         ("onset_delay", (("onset_delay", {"delay": 0.8}),)),
-        ("second_time_constant", (("second_time_constant", {"tau2": 8.0, "weight2": 0.3}),)),
+        ("second_time_constant", (("second_time_constant", {"tau1": 2.0, "tau2": 8.0,
+                                                             "weight2": 0.3}),)),
         ("swelling_gradient", (("swelling_gradient", {"gradient": 0.3}),)),
         ("viscous_retardation", (("viscous_retardation", {"scale": 20.0}),)),
-        ("rigid_plane", (("rigid_plane", {"offset": 8.0}),)),
+        # a soft floor (the old one was effectively rigid): its foundation modulus shows
+        ("rigid_plane", (("rigid_plane", {"offset": 8.0, "stiffness": 0.05}),)),
         ("swelling_anisotropy", (("swelling_anisotropy", {"beta": 0.1}),)),
         ("swelling_scale", (("swelling_scale", {"scale": 1.1}),)),
         ("stiffness_scale", (("stiffness_scale", {"scale": 1.5}),)),

@@ -1,34 +1,46 @@
 """Built-in candidate missing physics for ``studyctl diagnose``, one class per effect.
 
-Each transforms the model file's merged tables; parameters are few (one or two) with
+Each transforms the model file's merged tables; parameters are few (one to three) with
 ranges scaled to the model. "Active" materials are those with a stimulus strain.
 
-==========================  ==============================================================
-candidate                   what it adds (parameters)
-==========================  ==============================================================
-``gravity``                 ``[[loads]] kind = "gravity"`` along −y (g, mm/s²)
-``clamp_compliance``        every ``fix`` constraint becomes a bed of translational springs
-                            on the same nodes (total stiffness K, N/mm, shared equally):
-                            the clamp yields and rotates under the bending moment
-``onset_delay``             the stimulus starts late: material ``delay`` (s)
-``second_time_constant``    hydrogel swelling in two stages: ``tau2`` (s), ``weight2``
-``swelling_gradient``       diffusion-limited swelling: the active layer split into its
-                            element rows, u∞ varying linearly through the thickness
-                            (c: top − bottom, as a fraction of the mean u∞)
-``viscous_retardation``     the active material's viscosity × s
-``rigid_plane``             a rigid floor (``[[terms]] kind = "rigid_plane"``) at a
-                            distance d below the part's bottom face
-``swelling_anisotropy``     u∞ = u·(1 + 2β) along the print direction, u·(1 − β) across
-                            it (same first-order volume swelling; β dimensionless)
-``swelling_scale``          a scale error in the calibrated free strain (× s): u∞ of a
-                            hydrogel, c_g of an EAP gel, the u(T) table of a thermo gel
-``stiffness_scale``         a scale error in the active material's E (× s)
-==========================  ==============================================================
+=============================  ===========================================================
+candidate                      what it adds (parameters)
+=============================  ===========================================================
+``gravity``                    self-weight along −y (g = 9810 mm/s², known) in a fluid
+                               of density ρ_f (``fluid_density``, tonne/mm³: 0 in air):
+                               ``[[loads]] kind = "gravity"`` plus ``[[terms]] kind =
+                               "buoyancy"``, each material's net weight (ρ_i − ρ_f) g
+``clamp_compliance``           every ``fix`` constraint becomes a compliant clamp
+                               (``[[terms]] kind = "rigid_jaw"``): a grip of total
+                               translational stiffness k_t (``stiffness``, N/mm) whose
+                               rotation about the clamped face's centroid is resisted
+                               by k_θ (``rotational``, N·mm/rad)
+``onset_delay``                the stimulus starts late: material ``delay`` (s)
+``second_time_constant``       hydrogel swelling in two stages, both time constants and
+                               the weight free: ``tau1``, ``tau2`` (s), ``weight2``
+``swelling_gradient``          the active layer split into its element rows, u∞ varying
+                               linearly through the thickness (c: top − bottom, as a
+                               fraction of the mean u∞)
+``diffusion_limited_swelling`` water diffusing through the active layer (c_t = D c_yy,
+                               the exposed face following the nominal kinetics, no flux
+                               at the bonded face): each element row of the layer a
+                               strain table of its mean c(t) (``diffusivity`` D, mm²/s)
+``viscous_retardation``        the active material's viscosity × s
+``rigid_plane``                floor contact (``[[terms]] kind = "rigid_plane"``) at a
+                               distance d below the part's bottom face (``offset``, mm),
+                               a foundation of modulus ``stiffness`` k_f (N/mm³)
+``swelling_anisotropy``        u∞ = u·(1 + 2β) along the print direction, u·(1 − β) across
+                               it (same first-order volume swelling; β dimensionless)
+``swelling_scale``             a scale error in the calibrated free strain (× s): u∞ of a
+                               hydrogel, c_g of an EAP gel, the u(T) table of a thermo gel
+``stiffness_scale``            a scale error in the active material's E (× s)
+=============================  ===========================================================
 """
 
 from __future__ import annotations
 
 import copy
+import math
 
 import numpy as np
 
@@ -67,8 +79,9 @@ def _scale_strain(mat: dict, factor: float) -> None:
         mat["u_inf"] = (_u_inf(mat) * factor).tolist()
     elif f == "c_g":
         mat["c_g"] = float(mat["c_g"]) * factor
-    elif f == "table":
-        mat["table"] = [[float(T), float(u) * factor] for T, u in mat["table"]]
+    elif f == "table":             # [[T or t, u], ...] or [[t, u_x, u_y, u_z], ...]
+        mat["table"] = [[float(r[0])] + [float(u) * factor for u in r[1:]]
+                        for r in mat["table"]]
 
 
 def _hydrogels(ctx, data, exponential=True) -> list[str]:
@@ -83,11 +96,12 @@ def _hydrogels(ctx, data, exponential=True) -> list[str]:
 
 class Gravity(Candidate):
     name = "gravity"
-    title = "gravity (self-weight)"
-    explanation = ("The model leaves out the part's own weight: a soft strip sags under "
-                   "gravity, before and during the stimulus.")
+    title = "gravity (self-weight, with buoyancy)"
+    explanation = ("The model leaves out the part's own weight, less the buoyancy of the "
+                   "fluid it sits in: a soft strip sags (or floats up) under its net "
+                   "weight, before and during the stimulus.")
     measurement = ("Record the part before the stimulus, or turned over (gravity reversed): "
-                   "only self-weight changes sign.")
+                   "only the net weight changes sign; weigh the fluid's density.")
 
     def applies(self, ctx):
         for load in _tables(ctx.data, "loads"):
@@ -95,28 +109,55 @@ class Gravity(Candidate):
                 return "the model already has gravity"
         return None
 
+    @staticmethod
+    def _densities(ctx) -> list[float]:
+        return sorted({float(m.density) for m in ctx.model.materials})
+
     def parameters(self, ctx):
-        return [Parameter("g", "mm/s²", 0.0, 2.0 * G_EARTH, G_EARTH, nominal=0.0,
-                          description="gravitational acceleration along −y")]
+        rho = self._densities(ctx)
+        return [Parameter("fluid_density", "tonne/mm³", 0.0, rho[-1], 0.0,
+                          nominal=rho[0] if len(rho) == 1 else None,
+                          description="density of the fluid around the part (0: air; "
+                                      "water 1e-9); each material weighs (ρ − ρ_f) g")]
 
     def apply(self, data, values, ctx):
         g = [0.0] * ctx.model.mesh.dim
-        g[1] = -values["g"]
+        g[1] = -G_EARTH
         data["loads"] = _tables(data, "loads") + [{"kind": "gravity", "g": g}]
+        if values["fluid_density"] > 0:
+            data["terms"] = _tables(data, "terms") + [
+                {"kind": "buoyancy", "fluid_density": float(values["fluid_density"]),
+                 "g": list(g)}]
         return data
 
+    def note(self, ctx):
+        rho = self._densities(ctx)
+        if len(rho) == 1:
+            return ""
+        return (f"the part's densities differ ({', '.join(f'{r:.3g}' for r in rho)} "
+                f"tonne/mm³): no fluid density cancels every material's weight, so the "
+                f"nominal model is not reached exactly")
+
     def describe(self, values):
-        return f"gravity of {values['g']:.4g} mm/s² ({values['g'] / G_EARTH:.2f} g) along −y"
+        rho = values["fluid_density"]
+        where = "in air" if rho <= 0 else \
+            f"in a fluid of density {rho:.4g} tonne/mm³ ({rho * 1e9:.3g} g/cm³)"
+        return f"self-weight (g = {G_EARTH:g} mm/s² along −y) {where}"
 
 
 class ClampCompliance(Candidate):
     name = "clamp_compliance"
     title = "compliance of the clamp (support)"
-    explanation = ("The clamp is not rigid: the held nodes sit on a spring bed, so the "
-                   "support yields and rotates under the bending moment, and the error "
-                   "grows toward the tip.")
+    explanation = ("The clamp is not rigid: the held face sits in a compliant grip that "
+                   "lets it slide and deform, and the jaw translates and turns about the "
+                   "face under the load the part puts on it, so the error grows toward "
+                   "the tip.")
     measurement = ("Track markers on the clamp itself or right at the clamped end: a "
                    "compliant support moves there, a rigid one does not.")
+
+    #: the rotational range in units of E_max · width · h³ (N·mm/rad), h the part's
+    #: thickness: from a near-hinge (a strip's own EI/L is ≈ 3e-3 of it) to rigid
+    ROTATIONAL = (1e-5, 1e2)
 
     def _fixes(self, ctx):
         return [i for i, c in enumerate(_tables(ctx.data, "constraints"))
@@ -125,34 +166,72 @@ class ClampCompliance(Candidate):
     def applies(self, ctx):
         return None if self._fixes(ctx) else "the model has no fix constraint"
 
+    def _arm2(self, ctx) -> float:
+        """Σ w |r|² (mm²) of the clamped nodes about the face's centroid (the first
+        clamp; w their shares of the face): a grip of k_t alone turns with k_t Σ w |r|²."""
+        model = ctx.model
+        jaw = ctx.plugins.terms.get("rigid_jaw")
+        for g in model.constraints.groups:
+            if g.kind == "fix":
+                X = model.mesh.X[np.unique(g.dofs // model.mesh.dim)]
+                w = jaw.face_weights(X)
+                r = X - w @ X
+                return max(float(w @ np.sum(r * r, axis=1)), 1e-12)
+        return 1.0
+
     def parameters(self, ctx):
         k = ctx.stiffness_scale()
+        model = ctx.model
+        h = float(np.ptp(model.mesh.X[:, 1]))
+        s = max(m.E for m in model.materials) * model.width * h ** 3
+        lo, hi = self.ROTATIONAL[0] * s, self.ROTATIONAL[1] * s
+        start = min(max(0.1 * k * self._arm2(ctx), lo * 10), hi / 10)
         return [Parameter("stiffness", "N/mm", 1e-3 * k, 1e3 * k, 0.1 * k, log=True,
                           nominal=None,
-                          description="total translational stiffness of the clamp, "
-                                      "shared equally by its nodes (rigid: infinite)")]
+                          description="total translational stiffness of the clamp's grip, "
+                                      "shared by its nodes as their tributary lengths "
+                                      "(rigid: infinite)"),
+                Parameter("rotational", "N·mm/rad", lo, hi, start, log=True, nominal=None,
+                          description="rotational stiffness of the jaw about the clamped "
+                                      "face's centroid (rigid: infinite)")]
 
     def apply(self, data, values, ctx):
         dim = ctx.model.mesh.dim
-        keep, springs = [], []
+        keep, terms = [], []
         groups = {g.label: g for g in ctx.model.constraints.groups if g.kind == "fix"}
         for i, c in enumerate(_tables(data, "constraints")):
             if c.get("kind") != "fix":
                 keep.append(c)
                 continue
-            group = groups.get(f"constraints[{i}]")
-            n_nodes = max(1, np.unique(group.dofs // dim).size) if group is not None else 1
             axes = c.get("axes", ["x", "y", "z"][:dim])
             axes = [axes] if isinstance(axes, str) else axes
-            k = values["stiffness"] / n_nodes
-            springs.append({"kind": "springs", "nodes": copy.deepcopy(c["nodes"]),
-                            "stiffness": [k if a in axes else 0.0 for a in "xyz"[:dim]]})
+            if set(axes) >= set("xyz"[:dim]):
+                # the jaw: its grip (a pad of total stiffness k_t, so the face can slide
+                # and deform in it) and its rigid motion on k_t and k_θ
+                terms.append({"kind": "rigid_jaw", "nodes": copy.deepcopy(c["nodes"]),
+                              "stiffness": values["stiffness"],
+                              "rotational": values["rotational"],
+                              "grip": values["stiffness"]})
+            else:
+                # a clamp along some axes only (a roller): a bed of springs on those axes
+                group = groups.get(f"constraints[{i}]")
+                n_nodes = max(1, np.unique(group.dofs // dim).size) if group is not None else 1
+                k = values["stiffness"] / n_nodes
+                terms.append({"kind": "springs", "nodes": copy.deepcopy(c["nodes"]),
+                              "stiffness": [k if a in axes else 0.0 for a in "xyz"[:dim]]})
         data["constraints"] = keep
-        data["terms"] = _tables(data, "terms") + springs
+        data["terms"] = _tables(data, "terms") + terms
         return data
 
+    def note(self, ctx):
+        return ("the jaw feels only the net force and moment the part puts on it: without "
+                "a load on the part (swelling alone) it does not move and only the grip's "
+                "stiffness shows; the rotational stiffness needs a load (self-weight, "
+                "contact)")
+
     def describe(self, values):
-        return f"a clamp of total stiffness {values['stiffness']:.4g} N/mm"
+        return (f"a clamp of translational stiffness {values['stiffness']:.4g} N/mm and "
+                f"rotational stiffness {values['rotational']:.4g} N·mm/rad")
 
 
 class OnsetDelay(Candidate):
@@ -182,12 +261,15 @@ class OnsetDelay(Candidate):
 
 class SecondTimeConstant(Candidate):
     name = "second_time_constant"
-    title = "a second swelling time constant"
+    title = "two-mode swelling kinetics (a second time constant)"
     explanation = ("Swelling has two stages (a fast and a slow uptake), not the single "
                    "exponential of the calibration: the transient's shape is off while "
                    "the final shape agrees.")
     measurement = ("A free-swelling test of the active material alone, recorded until it "
                    "stops, shows whether one exponential fits.")
+
+    #: tau1's range about the nominal tau
+    TAU1 = (0.2, 5.0)
 
     def applies(self, ctx):
         return None if _hydrogels(ctx, ctx.data) else \
@@ -196,19 +278,27 @@ class SecondTimeConstant(Candidate):
     def parameters(self, ctx):
         tau = float(ctx.data["materials"][_hydrogels(ctx, ctx.data)[0]]["tau"])
         upper = max(2.0 * tau, min(20.0 * tau, 3.0 * ctx.span))
-        return [Parameter("tau2", "s", 0.1 * tau, upper, min(3.0 * tau, upper), log=True,
+        return [Parameter("tau1", "s", self.TAU1[0] * tau, self.TAU1[1] * tau, tau, log=True,
+                          nominal=tau, description="the first swelling time constant "
+                                                   "(nominal: the calibrated tau)"),
+                Parameter("tau2", "s", 0.1 * tau, upper, min(3.0 * tau, upper), log=True,
                           description="the second swelling time constant"),
                 Parameter("weight2", "1", 0.0, 1.0, 0.2, nominal=0.0,
                           description="the share of u∞ swelling with tau2")]
 
     def apply(self, data, values, ctx):
+        tau = float(ctx.data["materials"][_hydrogels(ctx, ctx.data)[0]]["tau"])
         for name in _hydrogels(ctx, data):
-            data["materials"][name]["tau2"] = values["tau2"]
-            data["materials"][name]["weight2"] = values["weight2"]
+            mat = data["materials"][name]
+            # every gel's first time constant scales as the first gel's does
+            mat["tau"] = float(mat["tau"]) * values.get("tau1", tau) / tau
+            mat["tau2"] = values["tau2"]
+            mat["weight2"] = values["weight2"]
         return data
 
     def describe(self, values):
-        return (f"{100 * values['weight2']:.0f}% of the swelling with a time constant of "
+        return (f"{100 * (1 - values['weight2']):.0f}% of the swelling with a time constant "
+                f"of {values['tau1']:.4g} s, {100 * values['weight2']:.0f}% with "
                 f"{values['tau2']:.4g} s")
 
 
@@ -241,13 +331,17 @@ class SwellingGradient(Candidate):
                 return "the active material has no u_inf or strain table to vary"
         return None
 
+    #: the fewest sublayers an active layer is split into (the mesh is refined for them)
+    min_sublayers = 2
+
     def _mesh_nodes(self, ctx, rows):
         """Node counts that give every sublayer at least one element (the nominal counts
-        when every active layer already has two element rows or more)."""
+        when every active layer already has ``min_sublayers`` element rows or more)."""
         nodes = list(ctx.data["mesh"]["nodes"])
-        if all(n >= 2 for n in rows.values()):
+        least = self.min_sublayers
+        if all(n >= least for n in rows.values()):
             return nodes, {i: n for i, n in rows.items()}
-        subs = {i: max(n, 2) for i, n in rows.items()}
+        subs = {i: max(n, least) for i, n in rows.items()}
         thick = []
         for i, layer in enumerate(ctx.data["geometry"]["layers"]):
             thick += [layer["thickness"] / subs[i]] * subs[i] if i in subs else [layer["thickness"]]
@@ -278,10 +372,10 @@ class SwellingGradient(Candidate):
                           description="u∞(top) − u∞(bottom) of the active layer, as a "
                                       "fraction of its mean")]
 
-    def apply(self, data, values, ctx):
-        rows = self._rows(ctx)
-        nodes, subs = self._mesh_nodes(ctx, rows)
-        c = values["gradient"]
+    def _split(self, data, ctx, subs, make):
+        """Split every active layer i of ``subs`` into subs[i] sublayers of equal
+        thickness, bottom up, each a copy of the layer's material changed by
+        ``make(material, i, k, n)``; drop the split materials no longer used."""
         layers = []
         for i, layer in enumerate(data["geometry"]["layers"]):
             if i not in subs:
@@ -290,9 +384,7 @@ class SwellingGradient(Candidate):
             n = subs[i]
             base = data["materials"][layer["material"]]
             for k in range(n):
-                eta = (k + 0.5) / n
-                mat = copy.deepcopy(base)
-                _scale_strain(mat, 1.0 + c * (eta - 0.5))
+                mat = make(copy.deepcopy(base), i, k, n)
                 mname = f"{layer['material']}__sub{i}_{k}"
                 data["materials"][mname] = mat
                 layers.append({"name": f"{layer['name']}__sub{k}", "thickness":
@@ -303,12 +395,233 @@ class SwellingGradient(Candidate):
             used.add(data["geometry"]["base"]["material"])
         for name in [m for m in data["materials"] if m in ctx.active and m not in used]:
             del data["materials"][name]      # the split material itself is no longer used
+        return data
+
+    def apply(self, data, values, ctx):
+        rows = self._rows(ctx)
+        nodes, subs = self._mesh_nodes(ctx, rows)
+        c = values["gradient"]
+
+        def make(mat, i, k, n):
+            _scale_strain(mat, 1.0 + c * ((k + 0.5) / n - 0.5))
+            return mat
+        data = self._split(data, ctx, subs, make)
         data["mesh"]["nodes"] = nodes
         return data
 
     def describe(self, values):
         return (f"u∞ varies through the active layer by {100 * values['gradient']:+.0f}% "
                 f"of its mean (top − bottom)")
+
+
+class DiffusionLimitedSwelling(SwellingGradient):
+    """Swelling limited by water diffusing through the active layer's thickness.
+
+    The water content c (0 dry … 1 at the nominal kinetics' equilibrium) obeys
+    c_t = D c_yy across the layer; the exposed face follows the material's nominal
+    kinetics, c = f(t) = u(t)/u∞ (its own tau, tau2/weight2 or strain table), the face
+    bonded to another layer has no flux (a single layer: both faces exposed); the local
+    free strain is u∞ · c(y, t). Solution: the eigenfunction series of the no-flux /
+    prescribed-value slab, c = f(t) − Σ aₙ cos(λₙ s) gₙ(t), λₙ = (2n + 1)π/(2ℓ),
+    aₙ = 4(−1)ⁿ/((2n + 1)π), s the distance from the no-flux plane, ℓ the diffusion length,
+    with Duhamel's superposition gₙ(t) = ∫₀ᵗ f′(τ) e^(−D λₙ² (t − τ)) dτ in closed form
+    (exponential modes: exactly; a strain table: exactly for its linear interpolation).
+    Each element row of the layer becomes a sublayer whose strain table is its row
+    average of c(t) times u∞ (the direction ratios u_x : u_y : u_z kept, the material's
+    ``delay`` too), sampled from 0 to the last frame. D → ∞ is the nominal model.
+    """
+
+    name = "diffusion_limited_swelling"
+    title = "diffusion-limited swelling (water diffusing through the active layer)"
+    explanation = ("Water reaches the active layer through its exposed face and diffuses "
+                   "through the thickness: a swelling front moves in and fades as the "
+                   "layer saturates, so the exposed side swells first and the bending "
+                   "follows a diffusion time h²/D rather than the calibrated kinetics.")
+    measurement = ("A free-swelling test of blocks of the active material of two "
+                   "thicknesses: diffusion-limited uptake slows as the thickness squared.")
+    order = 11                     # after the gradient's split (composes with it)
+    min_sublayers = 3
+    #: D's range: 0.01·h²/span (barely any uptake over the recording) … 100·h²/τ (the
+    #: slowest diffusion mode 250× faster than the kinetics: nominal)
+    RANGE = (0.01, 100.0)
+    MODES = 400                    # series terms (aₙ φ̄ₙ gₙ falls off as n⁻⁵)
+    SAMPLES = 160                  # table rows over the recording
+
+    def applies(self, ctx):
+        layers = ctx.active_layers(ctx.data)
+        if not layers:
+            return "no layer of an active material"
+        n = len(ctx.data["geometry"]["layers"])
+        for i in layers:
+            mat = ctx.data["materials"][ctx.data["geometry"]["layers"][i]["material"]]
+            if mat.get("model") != "hydrogel":
+                return "the active material is not a hydrogel (no water uptake)"
+            if n > 1 and 0 < i < n - 1:
+                return "the active layer is buried between two layers (no exposed face)"
+        return None
+
+    # -- the diffusion solution ----------------------------------------------------------
+    @staticmethod
+    def _exposure(i: int, n_layers: int) -> str:
+        return "both" if n_layers == 1 else ("top" if i == n_layers - 1 else "bottom")
+
+    @staticmethod
+    def _kinetics(ctx, data, name, built=None):
+        """The material's free strain history from 0: ("modes", [(w, τ), ...], u∞ (3,))
+        for exponential kinetics, ("table", times, strains (nt, 3)) for a strain table
+        (read through the material itself; ``built``: a dict caching the built model)."""
+        mat = data["materials"][name]
+        if mat.get("swelling", "exponential") == "exponential":
+            w2 = float(mat.get("weight2", 0.0)) if mat.get("tau2") is not None else 0.0
+            modes = [(1.0 - w2, float(mat["tau"]))]
+            if w2:
+                modes.append((w2, float(mat["tau2"])))
+            return "modes", modes, _u_inf(mat)
+        built = {} if built is None else built
+        if "model" not in built:
+            built["model"] = fourdp.build_model(data, ctx.source, ctx.plugins).model
+        material = next(m for m in built["model"].materials if m.name == name)
+        times, strains = material.table
+        return "table", np.asarray(times, float), np.asarray(strains, float)
+
+    @classmethod
+    def row_means(cls, D: float, ell: float, bounds: np.ndarray, times: np.ndarray,
+                  modes=None, surface=None) -> np.ndarray:
+        """Mean c over intervals ``bounds`` (nr, 2) of s (distance from the no-flux plane,
+        |s| ≤ ℓ) at ``times`` (nt,) ≥ 0: (nr, nt) — for exponential modes [(w, τ), ...]
+        of f = Σ w (1 − e^(−t/τ)), or a piecewise-linear ``surface`` (values at times,
+        (nt,) or (nt, m): then (nr, nt, m))."""
+        n = np.arange(cls.MODES)
+        lam = (2 * n + 1) * np.pi / (2.0 * ell)
+        a = 4.0 * (-1.0) ** n / ((2 * n + 1) * np.pi)
+        s0, s1 = np.asarray(bounds, float).T
+        phi = (np.sin(np.outer(s1, lam)) - np.sin(np.outer(s0, lam))) / \
+            (np.outer(s1 - s0, np.ones_like(lam)) * lam)                   # (nr, N)
+        mu = D * lam * lam
+        t = np.asarray(times, float)
+        if modes is not None:
+            f = sum(w * -np.expm1(-t / tau) for w, tau in modes)
+            g = np.zeros((t.size, n.size))
+            for w, tau in modes:
+                r = 1.0 / tau
+                lo = np.minimum(mu, r)[None, :]
+                d = np.abs(mu - r)[None, :]
+                tt = t[:, None]
+                # (e^(−t/τ) − e^(−μt))/(μ − 1/τ), stable also at μ = 1/τ
+                x = d * tt
+                frac = np.where(x > 1e-12, -np.expm1(-x) / np.where(x > 1e-12, x, 1.0), 1.0)
+                g += w * r * np.exp(-lo * tt) * tt * frac
+            return f[None, :] - phi @ (a[:, None] * g.T)
+        F = np.asarray(surface, float)
+        vec = F.ndim == 2
+        F2 = F if vec else F[:, None]
+        g = np.zeros((n.size, F2.shape[1]))
+        out = np.empty((t.size, n.size, F2.shape[1]))
+        out[0] = g
+        for j in range(t.size - 1):
+            dt = t[j + 1] - t[j]
+            e = np.exp(-mu * dt)
+            slope = (F2[j + 1] - F2[j]) / dt
+            g = e[:, None] * g + (-np.expm1(-mu * dt) / mu)[:, None] * slope[None, :]
+            out[j + 1] = g
+        c = F2[None, :, :] - np.einsum("rn,tnm->rtm", phi * a[None, :], out)
+        return c if vec else c[..., 0]
+
+    def _times(self, ctx, extra=()) -> np.ndarray:
+        T = max(float(ctx.t_end), 1e-6)
+        grid = np.concatenate([np.linspace(0.0, T, self.SAMPLES - 40),
+                               np.geomspace(1e-4 * T, T, 40),
+                               [x for x in extra if 0.0 < x < T]])
+        return np.unique(np.round(grid, 12))
+
+    def _scales(self, ctx):
+        """(h: the longest diffusion length of the active layers (mm), τ: the fastest
+        nominal kinetics (s))."""
+        layers = ctx.data["geometry"]["layers"]
+        h, tau = 0.0, np.inf
+        for i in ctx.active_layers(ctx.data):
+            layer = layers[i]
+            ell = layer["thickness"] * (0.5 if self._exposure(i, len(layers)) == "both" else 1.0)
+            h = max(h, float(ell))
+            mat = ctx.data["materials"][layer["material"]]
+            if mat.get("swelling", "exponential") == "exponential":
+                taus = [float(mat["tau"])]
+                if mat.get("tau2") is not None and float(mat.get("weight2", 0.0)) > 0:
+                    taus.append(float(mat["tau2"]))
+                tau = min(tau, min(taus))
+            else:
+                kind, times, strains = self._kinetics(ctx, ctx.data, layer["material"])
+                u = np.abs(strains).max(axis=1)
+                final = u[-1] if u[-1] else 1.0
+                k = np.flatnonzero(u >= (1 - math.exp(-1)) * final)
+                tau = min(tau, max(float(times[k[0]]) if k.size else ctx.span, 1e-3))
+        if not np.isfinite(tau):
+            tau = ctx.span
+        return h, tau
+
+    def parameters(self, ctx):
+        h, tau = self._scales(ctx)
+        lo, hi = self.RANGE[0] * h * h / ctx.span, self.RANGE[1] * h * h / tau
+        hi = max(hi, 10.0 * lo)
+        start = min(max(h * h / tau, lo), hi)
+        return [Parameter("diffusivity", "mm²/s", lo, hi, start, log=True, nominal=None,
+                          description="water diffusivity D of the active layer "
+                                      "(nominal: D → ∞)")]
+
+    def apply(self, data, values, ctx):
+        D = float(values["diffusivity"])
+        nominal_layers = ctx.data["geometry"]["layers"]
+        already = any("__sub" in layer["name"] for layer in data["geometry"]["layers"])
+        if not already:               # split each active layer into its element rows
+            rows = self._rows(ctx)
+            nodes, subs = self._mesh_nodes(ctx, rows)
+            data = self._split(data, ctx, subs, lambda mat, i, k, n: mat)
+            data["mesh"]["nodes"] = nodes
+        built = {}                    # the model as it is before any table is written
+        kinetics = {}
+        for i in ctx.active_layers(ctx.data):
+            base = nominal_layers[i]["name"]
+            for sl in data["geometry"]["layers"]:
+                if sl["name"].startswith(f"{base}__sub"):
+                    kinetics[sl["material"]] = self._kinetics(ctx, data, sl["material"], built)
+        for i in ctx.active_layers(ctx.data):
+            base = nominal_layers[i]["name"]
+            H = float(nominal_layers[i]["thickness"])
+            exposure = self._exposure(i, len(nominal_layers))
+            subs = [layer for layer in data["geometry"]["layers"]
+                    if layer["name"].startswith(f"{base}__sub")]
+            y = np.concatenate([[0.0], np.cumsum([float(sl["thickness"]) for sl in subs])])
+            y = y * H / y[-1]                          # from the layer's bottom face
+            if exposure == "top":
+                ell, bounds = H, np.column_stack([y[:-1], y[1:]])
+            elif exposure == "bottom":
+                ell, bounds = H, np.column_stack([H - y[1:], H - y[:-1]])
+            else:
+                ell, bounds = H / 2, np.column_stack([y[:-1] - H / 2, y[1:] - H / 2])
+            for sl, b in zip(subs, bounds):
+                mat = data["materials"][sl["material"]]
+                kind, p1, p2 = kinetics[sl["material"]]
+                if kind == "modes":
+                    times = self._times(ctx)
+                    c = self.row_means(D, ell, b[None], times, modes=p1)[0]
+                    strains = c[:, None] * p2[None, :]
+                else:
+                    times = self._times(ctx, extra=p1)
+                    surface = np.array([np.interp(times, p1, p2[:, m]) for m in range(3)]).T
+                    strains = self.row_means(D, ell, b[None], times, surface=surface)[0]
+                for key in ("u_inf", "tau", "tau2", "weight2", "file"):
+                    mat.pop(key, None)
+                mat["swelling"] = "table"
+                if np.allclose(strains, strains[:, :1]):
+                    mat["table"] = [[float(t), float(u)] for t, u in zip(times, strains[:, 0])]
+                else:
+                    mat["table"] = [[float(t)] + [float(u) for u in row]
+                                    for t, row in zip(times, strains)]
+        return data
+
+    def describe(self, values):
+        return (f"water diffusing through the active layer with D = "
+                f"{values['diffusivity']:.4g} mm²/s")
 
 
 class ViscousRetardation(Candidate):
@@ -343,11 +656,25 @@ class ViscousRetardation(Candidate):
 
 class RigidPlane(Candidate):
     name = "rigid_plane"
-    title = "contact with a rigid plane (the table)"
-    explanation = ("The part touches a rigid surface (the table, the container's floor) "
-                   "that stops it: the model passes through where the recording stops.")
+    title = "floor contact (the table, a soft or rigid floor)"
+    explanation = ("The part touches a floor (the table, the container's bottom, a soft "
+                   "substrate) that stops it: the model passes through where the "
+                   "recording stops.")
     measurement = ("Record the floor's position in the frame, or lift the part clear of "
                    "it.")
+
+    #: the foundation modulus k_f in units of E_max·h³/L⁴ (N/mm³; h the part's
+    #: thickness, L its length), the floor as compliant as the strip is in bending
+    #: (EI/(width·L⁴) up to a factor 12): from a floor that barely holds the strip
+    #: (0.1×) to effectively rigid (10⁵×: the penetration under a strip's own contact
+    #: load a thousandth of its deflection)
+    FOUNDATION = (0.1, 1e5)
+
+    def _scale(self, ctx) -> float:
+        X = ctx.model.mesh.X
+        h = max(float(np.ptp(X[:, 1])), 1e-12)
+        L = max(float(np.ptp(X, axis=0).max()), 1e-12)
+        return max(m.E for m in ctx.model.materials) * h ** 3 / L ** 4
 
     def parameters(self, ctx):
         L = float(np.ptp(ctx.model.mesh.X, axis=0).max())
@@ -357,9 +684,15 @@ class RigidPlane(Candidate):
             lowest = ctx.model.mesh.X[:, 1].min() - np.nanmin(rec.positions[..., 1])
             if lowest > 0:
                 start = min(float(lowest), 0.9 * L)
+        kf = self._scale(ctx)
+        lo, hi = self.FOUNDATION[0] * kf, self.FOUNDATION[1] * kf
         return [Parameter("offset", "mm", 0.0, L, start, nominal=None,
-                          description="distance of the plane below the part's bottom face "
-                                      "(far: no contact)")]
+                          description="distance of the floor below the part's bottom face "
+                                      "(far: no contact)"),
+                Parameter("stiffness", "N/mm³", lo, hi, 1e2 * kf, log=True,
+                          nominal=None,
+                          description="foundation modulus of the floor: pressure per mm "
+                                      "of penetration (rigid: infinite)")]
 
     def apply(self, data, values, ctx):
         mesh = ctx.model.mesh
@@ -367,13 +700,20 @@ class RigidPlane(Candidate):
         point[1] = float(mesh.X[:, 1].min()) - values["offset"]
         normal = [0.0] * mesh.dim
         normal[1] = 1.0
-        data["terms"] = _tables(data, "terms") + [
-            {"kind": "rigid_plane", "point": point, "normal": normal,
-             "stiffness": 10.0 * ctx.stiffness_scale()}]
+        floor = {"kind": "rigid_plane", "point": point, "normal": normal}
+        if mesh.dim == 2:
+            floor["foundation"] = float(values["stiffness"])
+        else:
+            # 3D: the bottom face's mean tributary area for every node
+            bottom = mesh.node_set("bottom")
+            area = float(np.prod(np.ptp(mesh.X[bottom][:, [0, 2]], axis=0))) / bottom.size
+            floor["stiffness"] = float(values["stiffness"]) * area
+        data["terms"] = _tables(data, "terms") + [floor]
         return data
 
     def describe(self, values):
-        return f"a rigid floor {values['offset']:.4g} mm below the part's bottom face"
+        return (f"a floor {values['offset']:.4g} mm below the part's bottom face, of "
+                f"foundation modulus {values['stiffness']:.4g} N/mm³")
 
 
 class SwellingAnisotropy(Candidate):
@@ -465,5 +805,5 @@ class StiffnessScale(Candidate):
 @fourdp.hookimpl
 def fourdp_register_candidates():
     return [Gravity, ClampCompliance, OnsetDelay, SecondTimeConstant, SwellingGradient,
-            ViscousRetardation, RigidPlane, SwellingAnisotropy, SwellingScale,
+            DiffusionLimitedSwelling, ViscousRetardation, RigidPlane, SwellingAnisotropy, SwellingScale,
             StiffnessScale]

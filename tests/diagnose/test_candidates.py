@@ -16,9 +16,9 @@ from fourdp.modelfile import build_model, read_model_data
 
 from .cases import MODEL
 
-NAMES = ["clamp_compliance", "gravity", "onset_delay", "rigid_plane", "second_time_constant",
-         "stiffness_scale", "swelling_anisotropy", "swelling_gradient", "swelling_scale",
-         "viscous_retardation"]
+NAMES = ["clamp_compliance", "diffusion_limited_swelling", "gravity", "onset_delay",
+         "rigid_plane", "second_time_constant", "stiffness_scale", "swelling_anisotropy",
+         "swelling_gradient", "swelling_scale", "viscous_retardation"]
 TIMES = np.array([0.0, 2.0, 5.0, 20.0])
 
 
@@ -45,30 +45,39 @@ def test_the_library_is_registered_through_the_hook(setup):
 @pytest.mark.parametrize("name", NAMES)
 def test_each_candidate_is_nominal_at_its_nominal_value_and_acts_otherwise(setup, name):
     """At the nominal value (or the end of the range where the nominal model is the
-    limit: the stiffest clamp, the farthest floor) the markers move as in the nominal
-    model; at the start value they do not."""
+    limit: the stiffest clamp, the farthest floor, the fastest diffusion; for gravity a
+    fluid as dense as the part, made of one density here) the markers move as in the
+    nominal model; at the start value they do not."""
     plugins, ctx, sim, rec = setup
     cand = plugins.candidates.get(name)()
     assert cand.applies(ctx) is None
+    if name == "gravity":                  # one density: ρ_f = ρ cancels the weight
+        data = copy.deepcopy(ctx.data)
+        data["materials"]["tpu"]["density"] = data["materials"]["gel"]["density"]
+        ctx = ModelContext(data, MODEL, build_model(data, MODEL, plugins), plugins,
+                           ctx.active, 0.0, 20.0, rec)
     params = cand.parameters(ctx)
-    assert 1 <= len(params) <= 2
+    assert 1 <= len(params) <= 3
     for p in params:
         assert p.lower <= p.start <= p.upper
     nominal = rec.positions[0]
-    if name == "rigid_plane":
-        at_nominal = {"offset": params[0].upper}               # far below: no contact
-    elif name == "clamp_compliance":
-        at_nominal = {"stiffness": params[0].upper}            # the stiffest clamp
-    else:
-        at_nominal = {p.name: (p.nominal if p.nominal is not None else p.start) for p in params}
+    limit = {"rigid_plane": {"offset": "upper"},                 # far below: no contact
+             "clamp_compliance": {"stiffness": "upper", "rotational": "upper"},
+             "diffusion_limited_swelling": {"diffusivity": "upper"}}.get(name, {})
+    at_nominal = {p.name: p.upper if limit.get(p.name) == "upper" else
+                  (p.nominal if p.nominal is not None else p.start) for p in params}
+    if name == "gravity":
+        assert params[0].nominal == 1.1e-9
     same = sim.run(cand.apply(copy.deepcopy(ctx.data), at_nominal, ctx)).markers
     # exact, except: the stiffest clamp is still springs; gravity adds a pre-roll (another
-    # step sequence, within the solver's tolerance); the gradient refines 11 × 5 to 11 × 7
-    tol = {"clamp_compliance": 0.02, "gravity": 1e-3, "swelling_gradient": 0.02}.get(name, 1e-6)
+    # step sequence, within the solver's tolerance); the gradient refines 11 × 5 to
+    # 11 × 7, the diffusion to 11 × 9 (three sublayers) and its D is finite
+    tol = {"clamp_compliance": 0.02, "gravity": 1e-3, "swelling_gradient": 0.02,
+           "diffusion_limited_swelling": 0.02}.get(name, 1e-6)
     assert np.max(np.abs(same - nominal)) < tol
     start = {p.name: p.start for p in params}
     if name == "rigid_plane":
-        start = {"offset": 1.0}                                # the strip bends down onto it
+        start["offset"] = 1.0                                  # the strip bends down onto it
     moved = sim.run(cand.apply(copy.deepcopy(ctx.data), start, ctx)).markers
     assert np.max(np.abs(moved - nominal)) > 0.01
 
@@ -79,7 +88,9 @@ def test_rigid_plane_stops_the_strip_and_gradient_keeps_the_mean_swelling(setup)
     to the nominal u∞ and keeps the nominal mesh when the gel has two element rows."""
     plugins, ctx, sim, rec = setup
     floor = plugins.candidates.get("rigid_plane")()
-    m = sim.run(floor.apply(copy.deepcopy(ctx.data), {"offset": 1.0}, ctx)).markers
+    stiff = floor.parameters(ctx)[1].upper
+    m = sim.run(floor.apply(copy.deepcopy(ctx.data), {"offset": 1.0, "stiffness": stiff},
+                            ctx)).markers
     assert rec.positions[0, ..., 1].min() < -1.5 and m[..., 1].min() > -1.01
     grad = plugins.candidates.get("swelling_gradient")()
     data = copy.deepcopy(ctx.data)
