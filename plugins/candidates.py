@@ -12,9 +12,10 @@ candidate                      what it adds (parameters)
                                "buoyancy"``, each material's net weight (ρ_i − ρ_f) g
 ``clamp_compliance``           every ``fix`` constraint becomes a compliant clamp
                                (``[[terms]] kind = "rigid_jaw"``): a grip of total
-                               translational stiffness k_t (``stiffness``, N/mm) whose
-                               rotation about the clamped face's centroid is resisted
-                               by k_θ (``rotational``, N·mm/rad)
+                               translational stiffness k_t (``stiffness``, N/mm, shared
+                               equally by the nodes) whose rotation about the clamped
+                               face's centroid is resisted by k_θ (``rotational``,
+                               N·mm/rad; k_θ = k_t · mean |r|² is a bed of springs)
 ``onset_delay``                the stimulus starts late: material ``delay`` (s)
 ``second_time_constant``       hydrogel swelling in two stages, both time constants and
                                the weight free: ``tau1``, ``tau2`` (s), ``weight2``
@@ -167,16 +168,14 @@ class ClampCompliance(Candidate):
         return None if self._fixes(ctx) else "the model has no fix constraint"
 
     def _arm2(self, ctx) -> float:
-        """Σ w |r|² (mm²) of the clamped nodes about the face's centroid (the first
-        clamp; w their shares of the face): a grip of k_t alone turns with k_t Σ w |r|²."""
+        """mean |r|² (mm²) of the clamped nodes about their centroid (the first clamp): a
+        grip of k_t shared equally by them turns with k_t · mean |r|² — a bed of springs."""
         model = ctx.model
-        jaw = ctx.plugins.terms.get("rigid_jaw")
         for g in model.constraints.groups:
             if g.kind == "fix":
                 X = model.mesh.X[np.unique(g.dofs // model.mesh.dim)]
-                w = jaw.face_weights(X)
-                r = X - w @ X
-                return max(float(w @ np.sum(r * r, axis=1)), 1e-12)
+                r = X - X.mean(axis=0)
+                return max(float(np.mean(np.sum(r * r, axis=1))), 1e-12)
         return 1.0
 
     def parameters(self, ctx):
@@ -189,8 +188,7 @@ class ClampCompliance(Candidate):
         return [Parameter("stiffness", "N/mm", 1e-3 * k, 1e3 * k, 0.1 * k, log=True,
                           nominal=None,
                           description="total translational stiffness of the clamp's grip, "
-                                      "shared by its nodes as their tributary lengths "
-                                      "(rigid: infinite)"),
+                                      "shared equally by its nodes (rigid: infinite)"),
                 Parameter("rotational", "N·mm/rad", lo, hi, start, log=True, nominal=None,
                           description="rotational stiffness of the jaw about the clamped "
                                       "face's centroid (rigid: infinite)")]
@@ -205,15 +203,17 @@ class ClampCompliance(Candidate):
                 continue
             axes = c.get("axes", ["x", "y", "z"][:dim])
             axes = [axes] if isinstance(axes, str) else axes
-            if set(axes) >= set("xyz"[:dim]):
-                # the jaw: its grip (a pad of total stiffness k_t, so the face can slide
+            if set(axes) >= set("xyz"[:dim]) and values.get("rotational") is not None:
+                # the jaw: its grip (springs k_t / n on its n nodes, so the face can slide
                 # and deform in it) and its rigid motion on k_t and k_θ
                 terms.append({"kind": "rigid_jaw", "nodes": copy.deepcopy(c["nodes"]),
                               "stiffness": values["stiffness"],
-                              "rotational": values["rotational"],
+                              "rotational": float(values["rotational"]),
                               "grip": values["stiffness"]})
             else:
-                # a clamp along some axes only (a roller): a bed of springs on those axes
+                # the grip alone — without a rotational value, the jaw turns on the grip's
+                # own k_t · mean |r|² (a bed of springs), written as one; and a clamp
+                # along some axes only (a roller): a bed of springs on those axes
                 group = groups.get(f"constraints[{i}]")
                 n_nodes = max(1, np.unique(group.dofs // dim).size) if group is not None else 1
                 k = values["stiffness"] / n_nodes

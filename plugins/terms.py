@@ -16,6 +16,8 @@ cylinder) and 2D self-contact.
                                 # the jaw's rigid motion (default 1000 × E_max × width)
     # grip = 20.0               # N/mm, instead of penalty: a compliant grip, springs of
                                 # grip × the node's share of the face on each node
+    # weights = "tributary"     # the nodes' shares: "equal" (default) or "tributary"
+                                # (2D, nodes on a line: their tributary lengths)
 
     [[terms]]
     kind = "buoyancy"           # a part immersed in a fluid: the displaced fluid's weight
@@ -104,9 +106,10 @@ class RigidJaw(Term):
         E(u) = ½ k_t |t|² + ½ k_θ |θ|² + ½ Σ_i k_i |u_i − (t + θ × r_i)|²
 
     with (t, θ) the weighted least-squares rigid motion of the nodes' displacements
-    (weights w_i: each node's share of the face — in 2D, when the nodes lie on a line, its
-    tributary length; else equal), i.e. the w-orthogonal projection P onto the rigid
-    modes, so E = ½ uᵀ K u with the constant tangent
+    (weights w_i: each node's share of the face — equal, or with ``weights =
+    "tributary"`` in 2D, nodes on a line, its tributary length), i.e. the w-orthogonal
+    projection P onto the rigid modes, X_c the w-centroid, so E = ½ uᵀ K u with the
+    constant tangent
     K = Lᵀ diag(k_t, k_θ) L + (I − P)ᵀ diag(k_i) (I − P), L the projection's
     coefficients. The resultant force and moment (about X_c) the nodes put on the jaw
     are exactly k_t t and k_θ θ. k_i keeps the nodes on the rigid motion: by default
@@ -130,10 +133,12 @@ class RigidJaw(Term):
         grip = table.number("grip", None, positive=True)
         if k_p is not None and grip is not None:
             raise table.error("grip", "give penalty (per node) or grip (total), not both")
+        weights = table.string("weights", "equal", choices=("equal", "tributary"))
         table.finish()
-        return cls(nodes, k_t, k_r, k_p, grip)
+        return cls(nodes, k_t, k_r, k_p, grip, weights)
 
-    def __init__(self, nodes, stiffness, rotational, penalty=None, grip=None):
+    def __init__(self, nodes, stiffness, rotational, penalty=None, grip=None,
+                 weights="equal"):
         if stiffness < 0 or rotational < 0:
             raise UserError(f"stiffness and rotational must be >= 0, got {stiffness:g}, "
                             f"{rotational:g}")
@@ -143,6 +148,9 @@ class RigidJaw(Term):
             raise UserError(f"grip must be > 0, got {grip:g}")
         if penalty is not None and grip is not None:
             raise UserError("give penalty (per node) or grip (total), not both")
+        if weights not in ("equal", "tributary"):
+            raise UserError(f"weights must be 'equal' or 'tributary', got {weights!r}")
+        self.weighting = weights
         self.nodes = np.unique(np.asarray(nodes, dtype=np.int64))
         if self.nodes.size == 0:
             raise UserError("rigid_jaw: nodes selects no node")
@@ -154,13 +162,13 @@ class RigidJaw(Term):
         self.supports = self.stiffness > 0 and self.rotational > 0
 
     @staticmethod
-    def face_weights(X: np.ndarray) -> np.ndarray:
-        """Each node's share of the clamped face (summing to 1): in 2D, nodes on a line
-        get their tributary length (half the distance to each neighbour along it), other
-        sets (an area of nodes, a 3D face) equal shares."""
+    def face_weights(X: np.ndarray, weights: str = "equal") -> np.ndarray:
+        """Each node's share of the clamped face (summing to 1): equal, or "tributary":
+        in 2D, nodes on a line get their tributary length (half the distance to each
+        neighbour along it); other sets (an area of nodes, a 3D face) equal shares."""
         n = len(X)
         w = np.full(n, 1.0 / n)
-        if n < 2 or X.shape[1] != 2:
+        if weights == "equal" or n < 2 or X.shape[1] != 2:
             return w
         r = X - X.mean(axis=0)
         _, sv, vt = np.linalg.svd(r, full_matrices=False)
@@ -197,7 +205,7 @@ class RigidJaw(Term):
         super().setup(model)
         dim = self.dim
         X = self.X[self.nodes]
-        self.weights = self.face_weights(X)
+        self.weights = self.face_weights(X, self.weighting)
         self.center = self.weights @ X
         r = X - self.center
         Q = self.rigid_modes(r)

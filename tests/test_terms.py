@@ -68,7 +68,7 @@ def test_rigid_plane_carries_the_load_by_penetration_force_balance():
     lambda mesh: Plane([0.0, 0.3], [0.2, 1.0], 50.0),
     lambda mesh: Circle([2.0, -1.0], 1.5, 40.0),
     lambda mesh: Jaw(mesh.node_set("left"), 3.0, 7.0),
-    lambda mesh: Jaw(mesh.node_set("bottom"), 0.5, 20.0, grip=2.0),
+    lambda mesh: Jaw(mesh.node_set("bottom"), 0.5, 20.0, grip=2.0, weights="tributary"),
     lambda mesh: Plane([0.0, 0.3], [0.2, 1.0], None, foundation=30.0),
 ])
 def test_term_tangent_matches_finite_differences(make):
@@ -414,20 +414,21 @@ def test_rigid_jaw_turns_by_moment_over_stiffness_and_moves_by_force_over_stiffn
     assert abs(theta) < 1e-9
 
 
-def test_rigid_jaw_with_a_compliant_grip_is_a_bed_of_springs():
+@pytest.mark.parametrize("weights,shares", [("equal", [0.2] * 5),
+                                             ("tributary", [0.125, 0.25, 0.25, 0.25, 0.125])])
+def test_rigid_jaw_with_a_compliant_grip_is_a_bed_of_springs(weights, shares):
     """grip = k_t and k_θ = k_t Σ w |r|²: the jaw's tangent is a bed of springs k_t w_i
-    on every node and axis (``springs``), exactly, w_i the nodes' tributary shares of the
-    face (quad9 end face of 5 nodes: 1/8, 1/4, 1/4, 1/4, 1/8); a stiffer rotation only
-    adds to the rotational mode."""
-    mesh, model, jaw = _cantilever(6.0, 0.0, grip=6.0)
-    assert np.allclose(jaw.weights, [0.125, 0.25, 0.25, 0.25, 0.125])
+    on every node and axis (``springs``), exactly, w_i the nodes' shares of the face
+    (quad9 end face of 5 nodes: equal, or their tributary lengths); a stiffer rotation
+    only adds (k_θ − k_t Σ w |r|²) θ²/2, θ the jaw's fitted rotation."""
+    mesh, model, jaw = _cantilever(6.0, 0.0, grip=6.0, weights=weights)
+    assert np.allclose(jaw.weights, shares)
     r = mesh.X[jaw.nodes] - jaw.center
     arm2 = float(jaw.weights @ np.sum(r * r, axis=1))
-    mesh, model, jaw = _cantilever(6.0, 6.0 * arm2, grip=6.0)
+    mesh, model, jaw = _cantilever(6.0, 6.0 * arm2, grip=6.0, weights=weights)
     assert np.allclose(jaw.K, np.diag(np.repeat(6.0 * jaw.weights, 2)), atol=1e-12)
-    mesh, model, stiff = _cantilever(6.0, 1e3, grip=6.0)
+    mesh, model, stiff = _cantilever(6.0, 1e3, grip=6.0, weights=weights)
     mode = np.column_stack([-r[:, 1], r[:, 0]]).ravel()
-    # the extra (1e3 − k_t Σw r²) θ²/2, θ the weighted fit of the mode: θ(mode) = 1
     theta = stiff.L[2]
     assert np.allclose(stiff.K - jaw.K, (1e3 - 6.0 * arm2) * np.outer(theta, theta), atol=1e-9)
     assert theta @ mode == pytest.approx(1.0)

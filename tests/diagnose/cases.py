@@ -26,17 +26,17 @@ NOISE = 0.03                                   # mm, σ of the tracker per coord
 FRAMES = (0.0, 1.0, 2.0, 3.0, 4.0, 6.0, 9.0, 14.0, 20.0)   # s
 
 # the clamps' rotational stiffness: what their grip alone gives about the clamped face's
-# centroid, K · Σ w |r|² (w the nodes' tributary shares of the face: 13.5 mm² on the
-# 30 mm strip's 12 mm clamp, 30.375 mm² on the 45 mm strip's 18 mm one) — a bed of
-# springs, as the spring-bed candidate these proofs were first made with
+# centroid, K · mean |r|² (18 mm² on the 30 mm strip's 12 mm clamp, 40.5 mm² on the
+# 45 mm strip's 18 mm one, 11 × 5 nodes) — a bed of springs, exactly the spring-bed
+# candidate these proofs were first made with
 CASES = {c.name: c for c in (
-    ConcealedCase("compliance", (("clamp_compliance", {"stiffness": 1.0, "rotational": 13.5}),)),
+    ConcealedCase("compliance", (("clamp_compliance", {"stiffness": 1.0, "rotational": 18.0}),)),
     ConcealedCase("delay", (("onset_delay", {"delay": 0.8}),)),
     ConcealedCase("control"),
     ConcealedCase("fine_mesh", nodes=(61, 25)),
     ConcealedCase("gravity_compliance", (("gravity", {"fluid_density": 0.0}),
                                          ("clamp_compliance", {"stiffness": 3.0,
-                                                               "rotational": 91.125})),
+                                                               "rotational": 121.5})),
                   length=45.0),
     ConcealedCase("final_shape", (("swelling_scale", {"scale": 1.1}),), frames=(20.0,),
                   markers=2, start=0.9, faces="top"),

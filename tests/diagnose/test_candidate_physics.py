@@ -262,25 +262,26 @@ def test_gravity_of_a_bilayer_weighs_each_material_by_its_net_density():
 # --- the compliant clamp -------------------------------------------------------------------
 
 def test_clamp_at_its_grips_own_rotation_is_a_bed_of_single_node_springs():
-    """The clamp candidate at rotational = k_t Σ w |r|² moves the strip exactly as five
-    ``springs`` terms of k_t w_i, one per clamped node (boxes of one node each, w the
-    tributary shares 1/8, 1/4, 1/4, 1/4, 1/8) — another path through the model file."""
+    """The clamp candidate at rotational = k_t · mean |r|² (18 mm² here), or without a
+    rotational value, moves the strip exactly as five ``springs`` terms of k_t/5, one per
+    clamped node (boxes of one node each) — another path through the model file."""
     data = read_model_data(MODEL)
     ctx = _ctx(data)
     clamp = PLUGINS.candidates.get("clamp_compliance")()
     k = 1.0
     markers = strip_markers(30.0, 4.0, 6)
-    a = synthesize(clamp.apply(copy.deepcopy(data), {"stiffness": k, "rotational": 13.5}, ctx),
+    a = synthesize(clamp.apply(copy.deepcopy(data), {"stiffness": k, "rotational": 18.0}, ctx),
                    MODEL, PLUGINS, markers, TIMES).positions
+    default = clamp.apply(copy.deepcopy(data), {"stiffness": k}, ctx)   # no rotational:
+    assert default["terms"][-1]["kind"] == "springs"                 # the bed, as one
+    c = synthesize(default, MODEL, PLUGINS, markers, TIMES).positions
     beds = copy.deepcopy(data)
     beds["constraints"] = []
     beds["terms"] = [{"kind": "springs", "nodes": {"box": [[x - 0.1, -0.1], [x + 0.1, 0.1]]},
-                      "stiffness": [k * w, k * w]}
-                     for x, w in zip((0.0, 3.0, 6.0, 9.0, 12.0), (1, 2, 2, 2, 1))
-                     for w in [w / 8]]
+                      "stiffness": [k / 5, k / 5]} for x in (0.0, 3.0, 6.0, 9.0, 12.0)]
     b = synthesize(beds, MODEL, PLUGINS, markers, TIMES).positions
     assert np.abs(a - nominal_positions(markers)).max() > 0.5
-    assert np.abs(a - b).max() < 1e-6
+    assert np.abs(a - b).max() < 1e-6 and np.abs(c - b).max() < 1e-6
 
 
 def nominal_positions(markers):
