@@ -186,8 +186,12 @@ def diagnose(model_path: str | Path, recording: str | Path | Recording,
                           distinguishable=True)
         return Diagnosis(rec, ctx, est, nominal, where, disc, [], {}, None, None, verdict,
                          sim.simulations, _time.perf_counter() - t_wall, spec.name)
+    # the discretisation error left in what the candidates are fitted with: the nominal
+    # mesh's own when it is converged; after a correction, what the correction may miss;
+    # without one (--no-mesh-correction: the mesh is taken as it is) none is allowed for
     model_error = 0.0
-    if disc is not None and np.isfinite(disc.own_error):
+    if disc is not None and np.isfinite(disc.own_error) and \
+            disc.own_error <= CONVERGED * est.sigma:
         model_error = disc.own_error
     if mesh_correction and disc is not None and disc.reference is not None and \
             disc.own_error > CONVERGED * est.sigma:
