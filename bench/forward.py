@@ -4,7 +4,10 @@
    empty cache directory — the first compiles and writes the cache, the second loads it
    (that a second CLI start compiles nothing is what the second figure shows).
 2. The paper's Fig. 2(b) forward problem (studies/fig2b_forward.toml) with the implicit
-   integrator: median wall time of several runs, steps, Newton iterations.
+   integrator, on every path of :data:`PATHS` (the old one and each change of issue 14 in
+   turn) in the same run: median wall and CPU time, steps, Newton iterations, each path's
+   speed-up over the old path and over the path before it, and its distance from the old
+   path's shapes.
 3. Both integrators on a time-scaled Fig. 2(b) — density × 1e6, TPU viscosity 0.1 MPa·s,
    on the paper's own triangles — that explicit RK23 can finish (SPEC §2: at physical
    density it needs microsecond steps): wall times, their ratio, steps, and how far the
@@ -49,6 +52,56 @@ def compile_times() -> tuple[float, float]:
     return out[0], out[1]
 
 
+#: the Fig. 2(b) paths compared in one run, oldest first: each adds one change to the one
+#: before it (SolverOptions fields; the first is the path before issue 14)
+PATHS = [
+    ("sparse superlu_rcm (old)", dict(linear_solver="superlu_rcm")),
+    ("band engine", dict(linear_solver="auto")),
+]
+
+
+def fig2b_paths(spec, repeats: int = 9) -> None:
+    """Every path of :data:`PATHS` on Fig. 2(b), interleaved run by run (a shared machine's
+    load then falls on all alike): median wall and CPU time, Newton counts, each path's
+    ratio to the old one and to the path before it, and how far its shapes are from the
+    old path's (every output frame; the final one)."""
+    import dataclasses
+    opts = [dataclasses.replace(spec.options, **kw) for _, kw in PATHS]
+    for o in opts:                                           # warm-up (compiles)
+        spec.model.simulate(spec.times, o)
+    wall = [[] for _ in opts]
+    cpu = [[] for _ in opts]
+    res = [None] * len(opts)
+    for _ in range(repeats):
+        for k, o in enumerate(opts):
+            w0, c0 = time.perf_counter(), time.process_time()
+            res[k] = spec.model.simulate(spec.times, o)
+            cpu[k].append(time.process_time() - c0)
+            wall[k].append(time.perf_counter() - w0)
+    med = [float(np.median(w)) for w in wall]
+    mcpu = [float(np.median(c)) for c in cpu]
+    print(f"\nFig. 2(b) forward, implicit (31 × 9 nodes, quad9, 0–20 s), medians of {repeats} "
+          "interleaved runs                       goal ≤ 50 ms")
+    print(f"  {'path':44s} {'wall ms':>8s} {'CPU ms':>7s} {'×old':>6s} {'×prev':>6s} "
+          f"{'steps':>5s} {'rej':>4s} {'Newton':>6s} {'fact':>5s}  shapes vs old: frames / final")
+    for k, (label, _) in enumerate(PATHS):
+        st = res[k].stats
+        d_all = np.abs(res[k].positions - res[0].positions).max()
+        d_fin = np.abs(res[k].final - res[0].final).max()
+        prev = med[k - 1] / med[k] if k else 1.0
+        print(f"  {label:44s} {med[k] * 1e3:8.1f} {mcpu[k] * 1e3:7.1f} {med[0] / med[k]:6.2f} "
+              f"{prev:6.2f} {st['steps']:5d} {st['rejected_error'] + st['rejected_newton']:4d} "
+              f"{st['newton_iterations']:6d} {st['factorizations']:5d}  "
+              f"{d_all:.1e} / {d_fin:.1e} mm")
+    st = res[-1].stats
+    print(f"  now: {med[-1] * 1e3:.1f} ms wall median (min {min(wall[-1]) * 1e3:.1f}), "
+          f"{med[-1] / max(st['newton_iterations'], 1) * 1e3:.3f} ms per Newton iteration; "
+          f"assembly {st['time_assembly_s'] * 1e3:.1f} ms, linear solves "
+          f"{st['time_linear_solve_s'] * 1e3:.1f} ms of the last run's "
+          f"{st['wall_time_s'] * 1e3:.1f} ms")
+    print(f"  peak memory of this process so far {peak_rss_mb():.0f} MB")
+
+
 def main() -> None:
     from fourdp import SolverOptions
     from fourdp.design import paths
@@ -60,16 +113,7 @@ def main() -> None:
     print(f"  second process {warm:7.2f} s   (loads the cache)  → compile ≈ {cold - warm:.2f} s")
 
     spec = load_model(STUDY)
-    spec.model.simulate(spec.times, spec.options)            # warm-up in this process
-    med, runs, res = median_time(lambda: spec.model.simulate(spec.times, spec.options), 7)
-    st = res.stats
-    print("\nFig. 2(b) forward, implicit (31 × 9 nodes, quad9, 0–20 s)")
-    print(f"  wall time median {med * 1e3:7.1f} ms over {len(runs)} runs "
-          f"(min {min(runs) * 1e3:.1f}, max {max(runs) * 1e3:.1f})   goal < 100 ms")
-    print(f"  steps {st['steps']}, rejected {st['rejected_error'] + st['rejected_newton']}, "
-          f"Newton iterations {st['newton_iterations']}, "
-          f"{med / max(st['newton_iterations'], 1) * 1e3:.2f} ms per iteration")
-    print(f"  peak memory of this process so far {peak_rss_mb():.0f} MB")
+    fig2b_paths(spec)
 
     # time-scaled problem both integrators can run
     scaled_data = paths.with_values(read_model_data(STUDY), {

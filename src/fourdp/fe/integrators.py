@@ -4,7 +4,9 @@ Two integrators see the same model:
 
 ``implicit`` (default)
     Variable-step BDF2 (BDF1 on the first step) with Newton on the consistent tangent and
-    a sparse LU of the bordered system [[K, A], [Aᵀ, 0]]. Quasi-static (viscosity only,
+    a sparse LU of the bordered system [[K, A], [Aᵀ, 0]]; small systems without ties or
+    terms run on the band engine instead (residual and tangent in one serial pass, written
+    straight into the envelope of an LDLᵀ: :func:`band_engine_fits`). Quasi-static (viscosity only,
     the part follows its stimulus) or dynamic (``inertia``: the same difference formula
     applied to velocity, with the paper's lumped mass, so that both integrators solve the
     same semi-discrete equations). Large 3D systems keep a factorisation over iterations
@@ -33,8 +35,22 @@ from scipy.integrate import RK23
 
 from ..errors import SolverError, UserError
 from ..results import Result
-from . import linsolve
+from . import kernels, linsolve
 from .assembly import Pattern
+
+
+#: the band engine (linsolve ``band`` with residual and tangent assembled in one pass
+#: straight into its envelope) replaces ``auto``'s choice where that is ``superlu_rcm``,
+#: SuperLU's band factorisation of small 2D systems; False keeps the sparse path there
+BAND_ENGINE = True
+
+
+def band_engine_fits(model, n: int, ncon: int) -> bool:
+    """Whether ``auto`` runs this system on the band engine: small (where ``auto``'s sparse
+    strategy would be ``superlu_rcm``), no ties (a bordered matrix needs pivoting) and no
+    physics terms (their tangent triplets may be unsymmetric or fall outside the band)."""
+    return BAND_ENGINE and not ncon and not model.terms and \
+        linsolve.choose(n, model.mesh.dim) == "superlu_rcm"
 
 
 def integrate(model, times: np.ndarray, options, progress=None, observer=None,
@@ -134,13 +150,31 @@ class _Implicit:
         self.ncon = A.shape[1]
         # the linear solver (fourdp.fe.linsolve) numbers the free dofs once, before the
         # pattern is built (a band ordering then costs nothing per Newton iteration)
-        self.linear = linsolve.make(options.linear_solver, self.free.size + self.ncon,
-                                    self.dim, bordered=bool(self.ncon))
-        order = None if self.ncon else self.linear.numbering(gmap[model.edofs], self.free.size)
+        n = self.free.size + self.ncon
+        name = options.linear_solver
+        if name == "auto" and band_engine_fits(model, n, self.ncon):
+            name = "band"
+        self.linear = linsolve.make(name, n, self.dim, bordered=bool(self.ncon))
+        if self.ncon:
+            order = None
+        elif getattr(self.linear, "uses_points", False):
+            order = self.linear.numbering(gmap[model.edofs], self.free.size,
+                                          points=model.mesh.X[self.free // self.dim])
+        else:
+            order = self.linear.numbering(gmap[model.edofs], self.free.size)
         self.order = np.arange(self.free.size) if order is None else order
         gmap[self.free] = self.order                  # free dof k → row order[k]
         self.gmap = gmap                              # dof → solver row (−1: eliminated)
         self.pattern = Pattern(gmap[model.edofs], self.free.size, self.A)
+        # the band engine: residual and tangent in one serial pass, straight into the
+        # envelope of an LDLᵀ (no ties, no terms: a symmetric matrix of the elements alone)
+        self.engine = "band" if isinstance(self.linear, linsolve.BandLDLT) and \
+            not self.ncon and not model.terms else "sparse"
+        if self.engine == "band":
+            ed = gmap[model.edofs]
+            self.envelope = linsolve.Envelope.of_elements(ed, self.free.size)
+            self.env_index = self.envelope.element_index(ed)
+            self.env_data = np.zeros(self.envelope.size)
         self.inertia = options.inertia
         if self.inertia:
             # the paper's row-sum lumped mass (eq. 10): both integrators then integrate the
@@ -150,6 +184,10 @@ class _Implicit:
             Mf = sp.coo_matrix(self.M[self.free][:, self.free])
             self.mass_map = self.pattern.map_matrix(sp.coo_matrix(
                 (Mf.data, (self.order[Mf.row], self.order[Mf.col])), shape=Mf.shape))
+            if self.engine == "band":
+                if np.any(Mf.row != Mf.col):
+                    raise ValueError("the band engine needs a lumped (diagonal) mass")
+                self.mass_env = (self.envelope.ptr[self.order[Mf.row] + 1] - 1, Mf.data.copy())
         self.L = model.characteristic_length()
         self.keep_tangent = False      # set by a step observer that needs J (sensitivities)
         self.held = None               # a factorisation kept for the next step (linear.reuse)
@@ -170,6 +208,8 @@ class _Implicit:
     def solve_step(self, t, dt, order, hist, tol):
         """Newton for the state at time t; ``hist`` holds the previous states. Returns
         (u, lam, eve, zz, v, reaction, iterations) or None when Newton fails."""
+        if self.engine == "band":
+            return self._solve_step_band(t, dt, order, hist, tol)
         m = self.model
         a0, a1, a2 = bdf_coefficients(order, dt, hist["dt_prev"])
         st = m.material_state(t)
@@ -258,6 +298,82 @@ class _Implicit:
                         F, S, lam_t, mu_t, extra,
                         m.term_residual(u, t)[1:] if m.terms else None)
                 return u, lam, eve, st.zz.copy(), v, reaction, it
+        return None
+
+    def _solve_step_band(self, t, dt, order, hist, tol):
+        """:meth:`solve_step` on the band engine: the same Newton iteration (full Newton,
+        the same stopping rule), with F, ε^VE, the stress, the internal force and the
+        tangent from one serial pass (:func:`fourdp.fe.kernels.element_pass`) written
+        straight into the envelope that :class:`fourdp.fe.linsolve.Envelope` factorises."""
+        m = self.model
+        a0, a1, a2 = bdf_coefficients(order, dt, hist["dt_prev"])
+        st = m.material_state(t)
+        h_eve = a1 * hist["eve"][0] + a2 * hist["eve"][1]
+        h_zz = a1 * hist["zz"][0] + a2 * hist["zz"][1]
+        zz_rate = a0 * st.zz + h_zz
+        scale = 1.0 + st.tau * a0
+        lam_t, mu_t = st.lam * scale, st.mu * scale
+        f_ext = m.external_force(t)
+        u = hist["u_pred"].copy()
+        u[self.p_dofs] = self.prescribed.rhs(t)
+        if self.inertia:
+            h_u = a1 * hist["u"][0] + a2 * hist["u"][1]
+            h_v = a1 * hist["v"][0] + a2 * hist["v"][1]
+        g = m.geometry
+        conn = m.mesh.conn
+        free, rows = self.free, self.order
+        env, data, index = self.envelope, self.env_data, self.env_index
+        f = np.empty((m.mesh.n_nodes, self.dim))
+        eve = np.empty(g.dNdX.shape[:2] + (self.dim, self.dim))
+        rhs = np.empty(free.size)
+        U = u.reshape(-1, self.dim)
+        prev_step = np.inf
+        for it in range(1, self.opt.max_newton + 1):
+            t_asm = _time.perf_counter()
+            f[:] = 0.0
+            data[:] = 0.0
+            kernels.element_pass(U, conn, g.dNdX, g.wdet, st.e4, h_eve, a0, st.lam, st.mu,
+                                 st.tau, st.zz, zz_rate, lam_t, mu_t, f, eve, data, index, 2)
+            R = f.ravel() - f_ext
+            if self.inertia:
+                v = a0 * u + h_u
+                R += self.M @ (a0 * v + h_v)
+                data[self.mass_env[0]] += self.mass_env[1] * a0 * a0
+            rhs[rows] = R[free]
+            np.negative(rhs, out=rhs)
+            if not np.all(np.isfinite(rhs)):
+                return None
+            t_sol = _time.perf_counter()
+            self.stats["time_assembly_s"] += t_sol - t_asm
+            try:
+                env.factor(data)
+                delta = env.solve(data, rhs)
+            except linsolve.SingularMatrix:   # a zero pivot: treat as a failed step
+                return None
+            finally:
+                self.stats["time_linear_solve_s"] += _time.perf_counter() - t_sol
+            self.stats["factorizations"] += 1
+            du = delta[rows]
+            step = np.max(np.abs(du)) if du.size else 0.0
+            theta = step / prev_step
+            if not (np.all(np.isfinite(delta)) and step <= 0.5 * self.L):
+                return None               # diverging: a wild update, cut the step
+            u[free] += du
+            prev_step = step
+            if step <= tol or (it > 1 and theta < 0.5 and theta / (1.0 - theta) * step <= tol):
+                kernels.element_pass(U, conn, g.dNdX, g.wdet, st.e4, h_eve, a0, st.lam,
+                                     st.mu, st.tau, st.zz, zz_rate, lam_t, mu_t, f, eve,
+                                     data, index, 0)
+                v = a0 * u + h_u if self.inertia else None
+                reaction = np.zeros(self.ndof)
+                reaction[self.p_dofs] = -R[self.p_dofs]
+                if self.keep_tangent:        # for a sensitivity pass: J at the solution
+                    F, E = m.kinematics(U)
+                    S = m.stress(st, E, a0 * (E - st.e4[:, None]) + h_eve, zz_rate)
+                    extra = (self.mass_map[0], self.mass_map[1] * a0 * a0) \
+                        if self.inertia else None
+                    self.tangent = self._tangent(F, S, lam_t, mu_t, extra, None)
+                return u, hist["lam"].copy(), eve, st.zz.copy(), v, reaction, it
         return None
 
     def _tangent(self, F, S, lam_t, mu_t, extra, term_triplets):

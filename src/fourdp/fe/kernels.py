@@ -320,3 +320,236 @@ def csc_positions(rows, cols, indptr, indices):
     for j in range(rows.size):
         out[j] = _find(indptr, indices, rows[j], cols[j])
     return out
+
+
+# --- small systems: residual and tangent in one pass, an envelope LDLᵀ -----------------------
+#
+# Below a few thousand unknowns the sparse LU's own overhead and a parallel region's
+# start-up cost more than the arithmetic (a 555-unknown tangent: SuperLU ~1.3 ms, a thread
+# launch ~0.3 ms, the factorisation's flops ~0.2 ms). These kernels serve the implicit
+# integrator's band engine (:mod:`fourdp.fe.linsolve`, ``EnvelopeLDLT``): one serial pass
+# over the elements gives F, ε^VE, the stress, the internal force and the tangent, written
+# straight into the lower envelope (skyline) of the matrix in the solver's numbering, which
+# is then factorised as LDLᵀ without pivoting — the elimination SuperLU performs with
+# diagonal pivots (``superlu_rcm``), on a numbering with a narrower envelope.
+
+
+@njit(cache=True)
+def element_pass(u, conn, dNdX, wdet, e4, h_eve, a0, lam, mu, tau, zz, zz_rate,
+                 lam_t, mu_t, f, eve, env, env_index, mode):
+    """One serial pass over the elements at displacements u (nn, dim).
+
+    ``mode`` 0: only ε^VE = E − ε⁴ᴰ into ``eve`` (nel, nq, dim, dim). 1: also the Kelvin–
+    Voigt stress (as :func:`fourdp.fe.constitutive.kelvin_voigt_stress` with the rate
+    a0·ε^VE + h_eve and the out-of-plane parts zz, zz_rate) and the internal force added
+    to ``f`` (nn, dim), as :func:`internal_force`. 2: also the tangent with the effective
+    Lamé constants lam_t, mu_t (the formula of :func:`_tangent_blocks`), each element's
+    added to ``env`` at ``env_index`` (nel, m, m: the data position of entry (p, q) of the
+    element matrix, −1 for an entry that is not stored — above the diagonal in the
+    solver's numbering, or of an eliminated dof). The element matrix is summed in blocks
+    (i, k) over node pairs (a, c) with the innermost loop over c, which vectorises.
+    """
+    nel, nq, nen, dim = dNdX.shape
+    Fq = np.empty((dim, dim))
+    S = np.empty((dim, dim))
+    ev = np.empty((dim, dim))
+    P = np.empty((dim, dim))
+    b = np.empty((dim, nen))          # b[i, a] = (F ∇N_a)_i
+    Sg = np.empty((dim, nen))         # Sg[i, a] = (S ∇N_a)_i
+    gT = np.empty((dim, nen))
+    FFt = np.empty((dim, dim))
+    gg = np.empty((nen, nen))
+    geo = np.empty((nen, nen))
+    K = np.zeros((dim, dim, nen, nen))  # K[i, k, a, c]: element entry (a·dim + i, c·dim + k)
+    for e in range(nel):
+        if mode == 2:
+            K[:] = 0.0
+        for q in range(nq):
+            g = dNdX[e, q]
+            for i in range(dim):
+                for J in range(dim):
+                    Fq[i, J] = 1.0 if i == J else 0.0
+            for a in range(nen):
+                nd = conn[e, a]
+                for i in range(dim):
+                    ui = u[nd, i]
+                    for J in range(dim):
+                        Fq[i, J] += ui * g[a, J]
+            for I in range(dim):
+                for J in range(dim):
+                    s = 0.0
+                    for k in range(dim):
+                        s += Fq[k, I] * Fq[k, J]
+                    v = 0.5 * (s - (1.0 if I == J else 0.0)) - e4[e, I, J]
+                    ev[I, J] = v
+                    eve[e, q, I, J] = v
+            if mode == 0:
+                continue
+            # S = (λ tr δ + 2μ ε) + τ (λ tr' δ + 2μ ε'),  ε' = a0 ε + h
+            tr = 0.0
+            trr = 0.0
+            for I in range(dim):
+                tr += ev[I, I]
+                trr += a0 * ev[I, I] + h_eve[e, q, I, I]
+            tr += zz[e]
+            trr += zz_rate[e]
+            le, me, te = lam[e], 2.0 * mu[e], tau[e]
+            for I in range(dim):
+                for J in range(dim):
+                    d = 1.0 if I == J else 0.0
+                    rate = a0 * ev[I, J] + h_eve[e, q, I, J]
+                    S[I, J] = (le * tr * d + me * ev[I, J]) + te * (le * trr * d + me * rate)
+            w = wdet[e, q]
+            for i in range(dim):
+                for J in range(dim):
+                    s = 0.0
+                    for k in range(dim):
+                        s += Fq[i, k] * S[k, J]
+                    P[i, J] = s * w
+            for a in range(nen):
+                nd = conn[e, a]
+                for i in range(dim):
+                    s = 0.0
+                    for J in range(dim):
+                        s += P[i, J] * g[a, J]
+                    f[nd, i] += s
+            if mode != 2:
+                continue
+            # λ b_a⊗b_c + μ[(FFᵀ)(g_a·g_c) + b_c⊗b_a] + (g_aᵀ S g_c) I, times the weight
+            la = lam_t[e] * w
+            m = mu_t[e] * w
+            for a in range(nen):
+                for J in range(dim):
+                    gT[J, a] = g[a, J]
+            for i in range(dim):
+                for a in range(nen):
+                    s = 0.0
+                    t = 0.0
+                    for J in range(dim):
+                        s += Fq[i, J] * g[a, J]
+                        t += S[i, J] * g[a, J]
+                    b[i, a] = s
+                    Sg[i, a] = t
+            for i in range(dim):
+                for k in range(dim):
+                    s = 0.0
+                    for J in range(dim):
+                        s += Fq[i, J] * Fq[k, J]
+                    FFt[i, k] = s * m
+            for a in range(nen):
+                gga = gg[a]
+                geoa = geo[a]
+                for c in range(nen):
+                    gga[c] = 0.0
+                    geoa[c] = 0.0
+                for J in range(dim):
+                    ga = g[a, J]
+                    gTJ = gT[J]
+                    SgJ = Sg[J]
+                    for c in range(nen):
+                        gga[c] += ga * gTJ[c]
+                        geoa[c] += ga * SgJ[c]
+                for c in range(nen):
+                    geoa[c] *= w
+            for i in range(dim):
+                bi = b[i]
+                for k in range(dim):
+                    bk = b[k]
+                    fik = FFt[i, k]
+                    Kik = K[i, k]
+                    for a in range(nen):
+                        lbi = la * bi[a]
+                        mbk = m * bk[a]
+                        row = Kik[a]
+                        gga = gg[a]
+                        for c in range(nen):
+                            row[c] += lbi * bk[c] + fik * gga[c] + mbk * bi[c]
+                    if i == k:
+                        for a in range(nen):
+                            row = Kik[a]
+                            geoa = geo[a]
+                            for c in range(nen):
+                                row[c] += geoa[c]
+        if mode == 2:
+            for a in range(nen):
+                for i in range(dim):
+                    idx = env_index[e, a * dim + i]
+                    for c in range(nen):
+                        for k in range(dim):
+                            p = idx[c * dim + k]
+                            if p >= 0:
+                                env[p] += K[i, k, a, c]
+
+
+@njit(cache=True, fastmath={"reassoc"})
+def envelope_ldlt(first, ptr, env):
+    """In-place LDLᵀ without pivoting of the symmetric matrix whose lower envelope is
+    ``env``: row i holds columns first[i] … i at env[ptr[i]:ptr[i + 1]] (the diagonal
+    last). Afterwards the strict lower part holds L (unit diagonal) and the diagonal D.
+    Crout order: row i is finished from the finished rows above it, with dot products
+    over the overlap of two rows' envelopes (reassociated, so that they vectorise).
+    Returns 0, or i + 1 when pivot i is zero or not finite (the matrix is singular, or
+    needs pivoting)."""
+    n = first.size
+    dinv = np.empty(n)
+    w = np.empty(n)                 # row i's entries times D: w[j] = l_ij d_j
+    for i in range(n):
+        fi = first[i]
+        pi = ptr[i] - fi            # env[pi + j] = A[i, j]
+        for j in range(fi, i):
+            fj = first[j]
+            pj = ptr[j] - fj
+            lo = fi if fi > fj else fj
+            s = env[pi + j]
+            wk = w[lo:j]
+            lk = env[pj + lo:pj + j]
+            for k in range(j - lo):
+                s -= wk[k] * lk[k]
+            w[j] = s
+            env[pi + j] = s * dinv[j]
+        d = env[pi + i]
+        wk = w[fi:i]
+        lk = env[pi + fi:pi + i]
+        for k in range(i - fi):
+            d -= wk[k] * lk[k]
+        if d == 0.0 or not np.isfinite(d):
+            return i + 1
+        env[pi + i] = d
+        dinv[i] = 1.0 / d
+    return 0
+
+
+@njit(cache=True)
+def envelope_solve(first, ptr, env, x):
+    """Solve (L D Lᵀ) y = x in place with the factors of :func:`envelope_ldlt`."""
+    n = first.size
+    for i in range(n):
+        fi = first[i]
+        pi = ptr[i] - fi
+        s = x[i]
+        for j in range(fi, i):
+            s -= env[pi + j] * x[j]
+        x[i] = s
+    for i in range(n):
+        x[i] /= env[ptr[i + 1] - 1]
+    for i in range(n - 1, -1, -1):
+        fi = first[i]
+        pi = ptr[i] - fi
+        xi = x[i]
+        for j in range(fi, i):
+            x[j] -= env[pi + j] * xi
+
+
+@njit(cache=True)
+def envelope_from_csc(indptr, indices, data, first, ptr, env):
+    """The lower envelope of a CSC matrix (entries above the diagonal are ignored: the
+    matrix is taken as symmetric); entries outside the envelope raise."""
+    env[:] = 0.0
+    n = first.size
+    for c in range(n):
+        for p in range(indptr[c], indptr[c + 1]):
+            r = indices[p]
+            if r >= c:
+                if c < first[r]:
+                    raise ValueError("envelope_from_csc: entry outside the envelope")
+                env[ptr[r] + c - first[r]] += data[p]

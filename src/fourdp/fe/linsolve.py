@@ -18,6 +18,12 @@ name               what it does
                    mode: far less fill than a band at large sizes
 ``lu``             SuperLU with COLAMD and partial pivoting: the general fallback (the
                    bordered systems with multipliers, unsymmetric terms)
+``band``           LDLᵀ without pivoting (diagonal pivots, as ``superlu_rcm``) in envelope
+                   (skyline) storage, numba kernels, on the narrowest of a few numberings
+                   (RCM, and node coordinates sorted along each axis when the integrator
+                   gives them): for small symmetric systems, where SuperLU's set-up per
+                   call costs more than the arithmetic. The implicit integrator's band
+                   engine assembles residual and tangent straight into its envelope
 ``pardiso``        Intel MKL PARDISO (optional: ``pip install fourdp[pardiso]``): LDLᵀ
                    with Bunch–Kaufman pivoting (symmetric indefinite, so also the bordered
                    systems), nested-dissection (METIS) ordering, BLAS-3 and threads. The
@@ -61,6 +67,7 @@ import scipy.sparse.linalg as spla
 from scipy.sparse.csgraph import reverse_cuthill_mckee
 
 from ..errors import UserError
+from .kernels import envelope_from_csc, envelope_ldlt, envelope_solve
 
 
 class SingularMatrix(Exception):
@@ -158,6 +165,136 @@ class SuperLUMinimumDegree(_SuperLU):
 class SuperLUPivoting(_SuperLU):
     name = "lu"
     options = dict(permc_spec="COLAMD")
+
+
+class Envelope:
+    """The lower envelope (skyline) of a symmetric n × n sparsity pattern: row i keeps
+    columns first[i] … i, contiguous at ptr[i] … ptr[i + 1] − 1 of one data array (the
+    diagonal last). LDLᵀ without pivoting fills nothing outside it."""
+
+    def __init__(self, first: np.ndarray):
+        self.first = np.ascontiguousarray(first, dtype=np.int64)
+        n = self.first.size
+        self.n = n
+        self.ptr = np.zeros(n + 1, np.int64)
+        np.cumsum(np.arange(n) - self.first + 1, out=self.ptr[1:])
+        self.size = int(self.ptr[-1])
+
+    @classmethod
+    def of_elements(cls, edofs: np.ndarray, n: int) -> "Envelope":
+        """The envelope of the pattern with an entry for every pair of one element's dofs
+        (``edofs`` (nel, m) in the solver's numbering, −1 for an eliminated dof)."""
+        return cls(_first_of_elements(edofs, n))
+
+    @classmethod
+    def of_matrix(cls, J: sp.spmatrix) -> "Envelope":
+        """The envelope of the lower triangle of J's pattern (J taken as symmetric)."""
+        C = sp.coo_matrix(J)
+        n = J.shape[0]
+        lo = C.row >= C.col
+        first = np.arange(n)
+        np.minimum.at(first, C.row[lo], C.col[lo])
+        return cls(first)
+
+    def element_index(self, edofs: np.ndarray) -> np.ndarray:
+        """(nel, m, m): the data position of entry (p, q) of each element matrix where it
+        lies on or below the diagonal (row edofs[p] ≥ column edofs[q] ≥ 0), else −1 — so
+        each stored entry of a symmetric element matrix is added once."""
+        ed = np.asarray(edofs, np.int64)
+        r = ed[:, :, None]
+        c = ed[:, None, :]
+        ok = (c >= 0) & (r >= c)
+        r_ = np.where(ok, r, 0)
+        pos = self.ptr[r_] + np.where(ok, c, 0) - self.first[r_]
+        return np.where(ok, pos, -1).astype(np.int64)
+
+    def cost(self) -> float:
+        """Multiply-adds of the factorisation (Σ over rows of its envelope width squared,
+        halved): what a numbering is chosen by."""
+        w = np.arange(self.n) - self.first
+        return float(np.sum(w * (w + 1.0)) / 2.0)
+
+    def factor(self, data: np.ndarray) -> None:
+        """LDLᵀ of the matrix held in ``data`` (in place); :class:`SingularMatrix` on a
+        zero or non-finite pivot."""
+        bad = envelope_ldlt(self.first, self.ptr, data)
+        if bad:
+            raise SingularMatrix(f"envelope LDLᵀ: pivot {bad - 1} is zero or not finite")
+
+    def solve(self, data: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+        x = np.array(rhs, dtype=np.float64)
+        envelope_solve(self.first, self.ptr, data, x)
+        return x
+
+
+def _first_of_elements(edofs: np.ndarray, n: int) -> np.ndarray:
+    """first[i]: the lowest dof sharing an element with dof i (itself if none is lower)."""
+    ed = np.asarray(edofs, np.int64)
+    big = np.iinfo(np.int64).max
+    emin = np.where(ed >= 0, ed, big).min(axis=1)
+    first = np.arange(n, dtype=np.int64)
+    keep = ed >= 0
+    rows = ed[keep]
+    np.minimum.at(first, rows, np.broadcast_to(emin[:, None], ed.shape)[keep])
+    return first
+
+
+class BandLDLT(LinearSolver):
+    """LDLᵀ without pivoting in envelope storage (:class:`Envelope`, numba kernels).
+
+    The same elimination as ``superlu_rcm`` (SuperLU with diagonal pivots, no column
+    ordering of its own), so it handles what that does — SPD tangents and the symmetric
+    indefinite ones of a compressed, buckling part whose leading minors do not vanish —
+    and fails, as a :class:`SingularMatrix`, where that does. Its numbering is the one of
+    the smallest envelope among reverse Cuthill–McKee and, when the integrator passes the
+    unknowns' coordinates, a sort of them along each axis (a strip numbered across its
+    thickness, column by column: half the envelope RCM gives the 31 × 9 quad9 strip).
+    Bordered systems (ties: a zero diagonal block) and unsymmetric values (a physics
+    term) go to SuperLU with partial pivoting.
+    """
+
+    name = "band"
+    uses_points = True
+
+    def __init__(self, bordered=False):
+        super().__init__(bordered)
+        self._env = None
+        self._key = None
+        self._general = SuperLUPivoting(bordered)
+
+    def numbering(self, edofs, n, points=None):
+        """The candidate numbering with the smallest factorisation cost."""
+        candidates = [SuperLURCM().numbering(edofs, n)]
+        if points is not None and len(points) == n:
+            pts = np.asarray(points, float)
+            idx = np.arange(n)
+            for axis in range(pts.shape[1]):
+                keys = [idx] + [pts[:, a] for a in range(pts.shape[1]) if a != axis][::-1] \
+                    + [pts[:, axis]]
+                sort = np.lexsort(keys)
+                order = np.empty(n, np.int64)
+                order[sort] = np.arange(n)
+                candidates.append(order)
+        ed = np.asarray(edofs, np.int64)
+        costs = []
+        for order in candidates:
+            mapped = np.where(ed >= 0, order[np.maximum(ed, 0)], -1)
+            costs.append(Envelope.of_elements(mapped, n).cost())
+        return candidates[int(np.argmin(costs))]
+
+    def factor(self, J, symmetric):
+        if self.bordered or not symmetric:     # a zero block or unsymmetric values: pivot
+            return self._general.factor(J, symmetric)
+        J = sp.csc_matrix(J)
+        key = (J.shape[0], J.indptr.tobytes(), J.indices.tobytes())
+        if key != self._key:
+            self._env, self._key = Envelope.of_matrix(J), key
+        env = self._env
+        data = np.empty(env.size)
+        envelope_from_csc(J.indptr.astype(np.int64), J.indices.astype(np.int64), J.data,
+                          env.first, env.ptr, data)
+        env.factor(data)
+        return functools.partial(env.solve, data)
 
 
 class Pardiso(LinearSolver):
@@ -323,7 +460,8 @@ class _PardisoHandle:
 
 #: name → strategy class. ``auto`` is resolved by :func:`choose`.
 LINEAR_SOLVERS: dict[str, type[LinearSolver]] = {
-    cls.name: cls for cls in (SuperLURCM, SuperLUMinimumDegree, SuperLUPivoting, Pardiso)}
+    cls.name: cls for cls in (SuperLURCM, SuperLUMinimumDegree, SuperLUPivoting, BandLDLT,
+                              Pardiso)}
 NAMES = ("auto",) + tuple(LINEAR_SOLVERS)
 
 #: what ``auto`` picks: per dimension, the first (minimum unknowns, strategy) row whose

@@ -1,0 +1,203 @@
+"""The band engine of the implicit integrator against the sparse path it replaces.
+
+References: the separate kernels (``deformation``, ``kelvin_voigt_stress``,
+``internal_force``, ``tangent_blocks``) assembled by :class:`fourdp.fe.assembly.Pattern`
+for the one-pass kernel ``element_pass``; a dense solve (``numpy.linalg.solve``) for the
+envelope LDLᵀ; the ``superlu_rcm`` sparse path (the old default at these sizes) for whole
+runs: the same Newton iterations and the same shapes to round-off.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+import fourdp
+from fourdp.fe import integrators, kernels, linsolve
+from fourdp.fe.assembly import Pattern
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _model(element="quad9", nodes=(9, 5), length=10.0, width=None):
+    kw = {} if width is None else dict(width=width)
+    mesh = fourdp.strip_mesh(length, [("tpu", 1.0), ("gel", 1.0)], nodes=nodes,
+                             element=element, **kw)
+    model = fourdp.Model(mesh)
+    model.set_subregion("tpu", fourdp.Material("tpu", E=12.0, nu=0.3))
+
+    class Gel(fourdp.Material):
+        def stimulus_strain(self, t):
+            return np.full(3, 0.05 * min(t, 1.0))
+    model.set_subregion("gel", Gel("gel", E=0.3, nu=0.45, viscosity=0.03))
+    return model
+
+
+def _numbered(model, n_held=3):
+    """A gmap with the first n_held dofs eliminated and the rest shuffled."""
+    nd = model.mesh.n_dofs
+    rng = np.random.default_rng(0)
+    gmap = np.full(nd, -1)
+    free = np.arange(n_held, nd)
+    gmap[free] = rng.permutation(free.size)
+    return gmap, free.size
+
+
+@pytest.mark.parametrize("element,nodes,width", [("quad9", (9, 5), None), ("tri3", (7, 3), None),
+                                                 ("quad4", (6, 3), None),
+                                                 ("hex8", (4, 3, 3), 2.0)])
+def test_element_pass_matches_the_separate_kernels(element, nodes, width):
+    """ε^VE, the internal force and the assembled tangent of one pass equal those of the
+    separate kernels (a random state with a viscous history and out-of-plane parts)."""
+    model = _model(element, nodes, width=width)
+    mesh, g = model.mesh, model.geometry
+    rng = np.random.default_rng(1)
+    u = 0.05 * rng.standard_normal(mesh.X.shape)
+    st = model.material_state(0.7)
+    dim = mesh.dim
+    h = 0.01 * rng.standard_normal(g.dNdX.shape[:2] + (dim, dim))
+    h_eve = h + np.swapaxes(h, 2, 3)                    # a history of symmetric strains
+    zz = 0.01 * rng.standard_normal(mesh.n_elements)
+    zz_rate = 0.02 * rng.standard_normal(mesh.n_elements)
+    a0 = 3.0
+    lam_t, mu_t = 2.0 * st.lam, 1.5 * st.mu
+    # reference: the separate kernels
+    F, E = model.kinematics(u)
+    eve_ref = E - st.e4[:, None]
+    st_zz = dataclasses.replace(st, zz=zz)
+    S = model.stress(st_zz, E, a0 * eve_ref + h_eve, zz_rate)
+    f_ref = model.internal_force(F, S).reshape(-1, dim)
+    gmap, n = _numbered(model)
+    ed = gmap[model.edofs]
+    K_ref = Pattern(ed, n).fill(model.tangent_blocks(F, S, lam_t, mu_t)).toarray()
+    # one pass into the envelope
+    env = linsolve.Envelope.of_elements(ed, n)
+    index = env.element_index(ed)
+    data = np.zeros(env.size)
+    f = np.zeros_like(f_ref)
+    eve = np.empty_like(eve_ref)
+    kernels.element_pass(u, mesh.conn, g.dNdX, g.wdet, st.e4, h_eve, a0, st.lam, st.mu,
+                         st.tau, zz, zz_rate, lam_t, mu_t, f, eve, data, index, 2)
+    np.testing.assert_array_equal(eve, eve_ref)
+    np.testing.assert_allclose(f, f_ref, rtol=0, atol=1e-13 * np.abs(f_ref).max())
+    L = np.zeros((n, n))
+    for i in range(n):
+        L[i, env.first[i]:i + 1] = data[env.ptr[i]:env.ptr[i + 1]]
+    np.testing.assert_allclose(L, np.tril(K_ref), rtol=0, atol=1e-13 * np.abs(K_ref).max())
+    # mode 1: no tangent written, the same force; mode 0: strains only
+    data2 = np.zeros(env.size)
+    f2 = np.zeros_like(f)
+    kernels.element_pass(u, mesh.conn, g.dNdX, g.wdet, st.e4, h_eve, a0, st.lam, st.mu,
+                         st.tau, zz, zz_rate, lam_t, mu_t, f2, eve, data2, index, 1)
+    assert not data2.any()
+    np.testing.assert_array_equal(f2, f)
+    f3 = np.zeros_like(f)
+    eve[:] = 0.0
+    kernels.element_pass(u, mesh.conn, g.dNdX, g.wdet, st.e4, h_eve, a0, st.lam, st.mu,
+                         st.tau, zz, zz_rate, lam_t, mu_t, f3, eve, data2, index, 0)
+    assert not f3.any()
+    np.testing.assert_array_equal(eve, eve_ref)
+
+
+def _envelope_of(A):
+    n = A.shape[0]
+    env = linsolve.Envelope.of_matrix(sp.csc_matrix(A))
+    data = np.zeros(env.size)
+    for i in range(n):
+        data[env.ptr[i]:env.ptr[i + 1]] = A[i, env.first[i]:i + 1]
+    return env, data
+
+
+@pytest.mark.parametrize("shift", [0.0, 2.5])
+def test_envelope_ldlt_solves_spd_and_indefinite(shift):
+    """A random banded symmetric matrix with a ragged envelope, SPD and shifted to be
+    indefinite: LDLᵀ without pivoting solves it as a dense solve does."""
+    rng = np.random.default_rng(2)
+    n = 60
+    A = np.zeros((n, n))
+    for i in range(n):
+        lo = max(0, i - rng.integers(0, 9))
+        A[i, lo:i] = rng.standard_normal(i - lo)
+    A = A + A.T
+    A += np.diag(np.abs(A).sum(axis=1) + 1.0) - 3.0 * shift * np.eye(n)
+    w = np.linalg.eigvalsh(A)
+    assert (w[0] > 0) == (shift == 0.0)
+    env, data = _envelope_of(A)
+    env.factor(data)
+    b = rng.standard_normal(n)
+    x = env.solve(data, b)
+    np.testing.assert_allclose(x, np.linalg.solve(A, b), rtol=1e-10, atol=1e-12)
+    assert env.cost() > 0
+
+
+def test_envelope_ldlt_reports_a_zero_pivot():
+    A = np.eye(6)
+    A[0, 1] = A[1, 0] = 1.0                      # rows 0 and 1 equal: pivot 1 vanishes
+    env, data = _envelope_of(A)
+    with pytest.raises(linsolve.SingularMatrix, match="pivot 1"):
+        env.factor(data)
+
+
+def test_band_numbering_with_coordinates_narrows_the_envelope():
+    """Fig. 2(b), 31 × 9 quad9 with its isostatic support: the column-by-column numbering
+    (node coordinates sorted along the length) costs under half of RCM's factorisation,
+    and the integrator chooses it; without coordinates the strategy numbers by RCM."""
+    from fourdp.modelfile import load_model
+    spec = load_model(ROOT / "studies" / "fig2b_forward.toml")
+    solver = integrators._Implicit(spec.model, spec.options)
+    assert solver.engine == "band"
+    n = solver.free.size
+    gmap = np.full(spec.model.mesh.n_dofs, -1)
+    gmap[solver.free] = np.arange(n)
+    ed = gmap[spec.model.edofs]
+    rcm = linsolve.SuperLURCM().numbering(ed, n)
+
+    def cost(order):
+        return linsolve.Envelope.of_elements(np.where(ed >= 0, order[np.maximum(ed, 0)], -1),
+                                             n).cost()
+    assert solver.envelope.cost() == cost(solver.order) < 0.5 * cost(rcm)
+    assert np.array_equal(np.sort(solver.order), np.arange(n))
+    assert np.array_equal(linsolve.BandLDLT().numbering(ed, n), rcm)
+
+
+def _fig2b_small():
+    from fourdp.design import paths
+    from fourdp.modelfile import build_model, read_model_data
+    path = ROOT / "studies" / "fig2b_forward.toml"
+    return build_model(paths.with_values(read_model_data(path), {"mesh.nodes": [15, 5],
+                                                                 "time.end": 6.0},
+                                         numbers_only=False), path)
+
+
+def test_auto_runs_small_systems_on_the_band_engine():
+    spec = _fig2b_small()
+    res = spec.model.simulate(spec.times, spec.options)
+    assert res.stats["linear_solver"] == "band"
+    solver = integrators._Implicit(spec.model, spec.options)
+    assert solver.engine == "band"
+
+
+@pytest.mark.parametrize("inertia", [False, True])
+def test_band_engine_gives_the_sparse_path_result(monkeypatch, inertia):
+    """The same run on the band engine and on the sparse superlu_rcm
+    path: the same steps and Newton iterations, the same shapes to round-off."""
+    spec = _fig2b_small()
+    opts = dataclasses.replace(spec.options, inertia=inertia)
+    if inertia:                        # time-scaled so that the dynamic run is short
+        for mat in spec.model.materials:
+            mat.density *= 1e6
+    band = spec.model.simulate(spec.times, opts)
+    sparse = spec.model.simulate(spec.times, dataclasses.replace(opts,
+                                                                 linear_solver="superlu_rcm"))
+    assert band.stats["linear_solver"] == "band"
+    assert sparse.stats["linear_solver"] == "superlu_rcm"
+    for key in ("steps", "rejected_error", "rejected_newton", "newton_iterations"):
+        assert band.stats[key] == sparse.stats[key], key
+    assert np.abs(band.positions - sparse.positions).max() < 1e-9
+    assert np.abs(band.reactions - sparse.reactions).max() < 1e-9
+    monkeypatch.setattr(integrators, "BAND_ENGINE", False)
+    assert spec.model.simulate(spec.times, opts).stats["linear_solver"] == "superlu_rcm"
