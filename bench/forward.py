@@ -55,8 +55,10 @@ def compile_times() -> tuple[float, float]:
 #: the Fig. 2(b) paths compared in one run, oldest first: each adds one change to the one
 #: before it (SolverOptions fields; the first is the path before issue 14)
 PATHS = [
-    ("sparse superlu_rcm (old)", dict(linear_solver="superlu_rcm")),
-    ("band engine", dict(linear_solver="auto")),
+    ("sparse superlu_rcm, predictor start (old)",
+     dict(linear_solver="superlu_rcm", newton_start="predictor")),
+    ("band engine, predictor start", dict(linear_solver="auto", newton_start="predictor")),
+    ("band engine, cubic Newton start", dict(linear_solver="auto", newton_start="cubic")),
 ]
 
 

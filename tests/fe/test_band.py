@@ -17,6 +17,7 @@ import pytest
 import scipy.sparse as sp
 
 import fourdp
+from fourdp.errors import UserError
 from fourdp.fe import integrators, kernels, linsolve
 from fourdp.fe.assembly import Pattern
 
@@ -183,7 +184,7 @@ def test_auto_runs_small_systems_on_the_band_engine():
 
 @pytest.mark.parametrize("inertia", [False, True])
 def test_band_engine_gives_the_sparse_path_result(monkeypatch, inertia):
-    """The same run on the band engine and on the sparse superlu_rcm
+    """The same run (same Newton start) on the band engine and on the sparse superlu_rcm
     path: the same steps and Newton iterations, the same shapes to round-off."""
     spec = _fig2b_small()
     opts = dataclasses.replace(spec.options, inertia=inertia)
@@ -201,3 +202,20 @@ def test_band_engine_gives_the_sparse_path_result(monkeypatch, inertia):
     assert np.abs(band.reactions - sparse.reactions).max() < 1e-9
     monkeypatch.setattr(integrators, "BAND_ENGINE", False)
     assert spec.model.simulate(spec.times, opts).stats["linear_solver"] == "superlu_rcm"
+
+
+def test_cubic_newton_start_same_steps_fewer_iterations():
+    """The cubic Newton start changes where Newton begins, not what it converges to: the
+    same accepted steps, the final shape within the Newton tolerance (~1e-3 of the step's
+    error scale), fewer iterations."""
+    spec = _fig2b_small()
+    new = spec.model.simulate(spec.times, spec.options)
+    old = spec.model.simulate(spec.times, dataclasses.replace(spec.options,
+                                                              newton_start="predictor"))
+    assert new.stats["steps"] == old.stats["steps"]
+    assert new.stats["newton_iterations"] < old.stats["newton_iterations"]
+    scale = 1e-6 * spec.model.characteristic_length() + 1e-3 * np.abs(
+        old.final - spec.model.mesh.X).max()
+    assert np.abs(new.final - old.final).max() < 1e-3 * scale
+    with pytest.raises(UserError, match="newton_start"):
+        spec.model.simulate(spec.times, dataclasses.replace(spec.options, newton_start="x"))

@@ -62,6 +62,9 @@ def integrate(model, times: np.ndarray, options, progress=None, observer=None,
         raise UserError("output times must be a non-empty, increasing list")
     model.check()
     if options.integrator == "implicit":
+        if options.newton_start not in ("cubic", "predictor"):
+            raise UserError(f"unknown newton_start {options.newton_start!r}; allowed: "
+                            "cubic, predictor")
         return _implicit(model, times, options, progress, observer, schedule)
     if observer is not None or schedule is not None:
         raise UserError(f"step observers and step schedules need integrator = \"implicit\", "
@@ -219,7 +222,7 @@ class _Implicit:
         scale = 1.0 + st.tau * a0
         lam_t, mu_t = st.lam * scale, st.mu * scale
         f_ext = m.external_force(t)
-        u = hist["u_pred"].copy()
+        u = hist.get("u_start", hist["u_pred"]).copy()
         u[self.p_dofs] = self.prescribed.rhs(t)
         lam = hist["lam"].copy()
         if self.inertia:
@@ -314,7 +317,7 @@ class _Implicit:
         scale = 1.0 + st.tau * a0
         lam_t, mu_t = st.lam * scale, st.mu * scale
         f_ext = m.external_force(t)
-        u = hist["u_pred"].copy()
+        u = hist.get("u_start", hist["u_pred"]).copy()
         u[self.p_dofs] = self.prescribed.rhs(t)
         if self.inertia:
             h_u = a1 * hist["u"][0] + a2 * hist["u"][1]
@@ -446,6 +449,7 @@ def _implicit(model, times, opt, progress, observer=None, schedule=None):
     # history: newest first
     us = [np.zeros(ndof), np.zeros(ndof), np.zeros(ndof)]
     ts = [t0, t0, t0]
+    u3, t3 = us[2], t0                # the fourth newest accepted state (the cubic start)
     vs = [np.zeros(ndof), np.zeros(ndof), np.zeros(ndof)]
     eves = [eve0, eve0.copy()]
     zzs = [st0.zz.copy(), st0.zz.copy()]
@@ -476,7 +480,17 @@ def _implicit(model, times, opt, progress, observer=None, schedule=None):
             u_pred = us[0] + (us[0] - us[1]) * dt / (ts[0] - ts[1])
         else:
             u_pred = _quadratic(ts, us, t + dt)
-        hist = dict(dt_prev=dt_prev, eve=eves, zz=zzs, u=us, v=vs, u_pred=u_pred, lam=lam)
+        # Full Newton starts from the cubic through the last four accepted states (the
+        # error estimate keeps the quadratic predictor): Fig. 2(b) 156 Newton iterations
+        # instead of 202 for the same 48 steps (bench/forward.py), the 13 × 11 × 5 hex27
+        # gripper 24 instead of 29. Modified Newton (a kept factorisation) keeps the
+        # predictor: it stops where its linear convergence meets the tolerance, and from
+        # the cubic start that was 4e-6 mm from the full-Newton shape (1e-6 is tested)
+        u_start = u_pred
+        if opt.newton_start == "cubic" and n_acc >= 3 and not solver.linear.reuse:
+            u_start = _cubic([ts[0], ts[1], ts[2], t3], [us[0], us[1], us[2], u3], t + dt)
+        hist = dict(dt_prev=dt_prev, eve=eves, zz=zzs, u=us, v=vs, u_pred=u_pred, lam=lam,
+                    u_start=u_start)
         scale = atol * solver.L + opt.rtol * np.max(np.abs(us[0]))
         # Newton stops well inside the step's error budget (quadratic convergence makes
         # the remaining error ~ the square of the last update)
@@ -529,6 +543,7 @@ def _implicit(model, times, opt, progress, observer=None, schedule=None):
         if observer is not None:
             observer(Step(solver, t_new, dt, dt_prev, order, u, lam_new, ts, us, n_acc,
                           range(first, out)))
+        u3, t3 = us[2], ts[2]
         us = [u, us[0], us[1]]
         ts = [t_new, ts[0], ts[1]]
         eves = [eve, eves[0]]
@@ -546,6 +561,18 @@ def _implicit(model, times, opt, progress, observer=None, schedule=None):
         dt = dt * factor
     stats = dict(solver.stats, wall_time_s=_time.perf_counter() - wall0)
     return _result(model, times, U, stats, opt, reaction)
+
+
+def _cubic(ts, ys, t):
+    """Lagrange cubic through (ts[k], ys[k]), k = 0..3, evaluated at t."""
+    out = None
+    for i in range(4):
+        w = 1.0
+        for j in range(4):
+            if j != i:
+                w *= (t - ts[j]) / (ts[i] - ts[j])
+        out = w * ys[i] if out is None else out + w * ys[i]
+    return out
 
 
 def _quadratic(ts, ys, t):

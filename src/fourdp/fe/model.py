@@ -20,6 +20,7 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
+from .. import plugin_checks
 from ..errors import UserError
 from ..materials import Material
 from .assembly import assemble_matrix, element_dofs
@@ -45,6 +46,8 @@ class SolverOptions:
     baumgarte_alpha: float = 2000.0
     max_steps: int = 100000
     linear_solver: str = "auto"       # implicit: a fourdp.fe.linsolve strategy, or by size
+    newton_start: str = "cubic"       # implicit: "cubic" (through four accepted states) or
+                                      # "predictor" (the step's quadratic error predictor)
 
 
 @dataclass
@@ -122,7 +125,7 @@ class Model:
         R = np.zeros(self.mesh.n_dofs)
         rows, cols, vals = [], [], []
         for term in self.terms:
-            r, i, j, v = term.evaluate(u, t)
+            r, i, j, v = plugin_checks.term_evaluate(term, u, t, self.mesh.n_dofs)
             R += r
             rows.append(i)
             cols.append(j)
@@ -211,10 +214,9 @@ class Model:
         e4r_m = np.zeros((nm, dim, dim))
         zz_m, zzr_m = np.zeros(nm), np.zeros(nm)
         for k, mat in enumerate(self.materials):
-            E, nu, c = mat.moduli(t)
+            E, nu, c, eps, rate = plugin_checks.material_at(mat, t)   # checked
             lam_m[k], mu_m[k] = lame(E, nu, plane_stress=(dim == 2 and self.plane == "stress"))
             tau_m[k] = c / E
-            eps, rate = mat.eigenstrain(t)
             R = _rotation(mat.orientation_deg, dim)
             e4_m[k] = R @ np.diag(eps[:dim]) @ R.T
             e4r_m[k] = R @ np.diag(rate[:dim]) @ R.T
@@ -298,6 +300,7 @@ class Model:
         starts at 0. ``observer`` and ``schedule``: see :func:`fourdp.fe.integrators.integrate`.
         """
         from .integrators import integrate
+        plugin_checks.materials_at(self, times)     # also at times no step lands on
         return integrate(self, np.asarray(times, float), options or SolverOptions(), progress,
                          observer=observer, schedule=schedule)
 
