@@ -158,7 +158,14 @@ class _Implicit:
         if name == "auto" and band_engine_fits(model, n, self.ncon):
             name = "band"
         self.linear = linsolve.make(name, n, self.dim, bordered=bool(self.ncon))
-        if self.ncon:
+        # the band engine: residual and tangent in one serial pass, straight into the
+        # envelope of an LDLᵀ (no ties, no terms: a symmetric matrix of the elements alone)
+        self.engine = "band" if isinstance(self.linear, linsolve.BandLDLT) and \
+            not self.ncon and not model.terms else "sparse"
+        band_key = ("band engine", self.free.tobytes())
+        if self.engine == "band" and band_key in model._cache:
+            order = model._cache[band_key][0]        # a rerun of the same model
+        elif self.ncon:
             order = None
         elif getattr(self.linear, "uses_points", False):
             order = self.linear.numbering(gmap[model.edofs], self.free.size,
@@ -168,16 +175,18 @@ class _Implicit:
         self.order = np.arange(self.free.size) if order is None else order
         gmap[self.free] = self.order                  # free dof k → row order[k]
         self.gmap = gmap                              # dof → solver row (−1: eliminated)
-        self.pattern = Pattern(gmap[model.edofs], self.free.size, self.A)
-        # the band engine: residual and tangent in one serial pass, straight into the
-        # envelope of an LDLᵀ (no ties, no terms: a symmetric matrix of the elements alone)
-        self.engine = "band" if isinstance(self.linear, linsolve.BandLDLT) and \
-            not self.ncon and not model.terms else "sparse"
-        if self.engine == "band":
-            ed = gmap[model.edofs]
-            self.envelope = linsolve.Envelope.of_elements(ed, self.free.size)
-            self.env_index = self.envelope.element_index(ed)
+        self._pattern = None
+        if self.engine == "band":                     # the CSC pattern only when asked for
+            if band_key not in model._cache:
+                ed = gmap[model.edofs]
+                env = linsolve.Envelope.of_elements(ed, self.free.size)
+                model._cache[band_key] = (self.order, env, env.element_index(ed))
+            _, self.envelope, self.env_index = model._cache[band_key]
             self.env_data = np.zeros(self.envelope.size)
+            self.env_x = np.zeros(self.free.size)
+            self.residual = np.zeros(self.ndof)
+        else:
+            self._pattern = Pattern(gmap[model.edofs], self.free.size, self.A)
         self.inertia = options.inertia
         if self.inertia:
             # the paper's row-sum lumped mass (eq. 10): both integrators then integrate the
@@ -200,6 +209,14 @@ class _Implicit:
                           factorizations=0, auto_support=self.auto_support,
                           linear_solver=self.linear.name, unknowns=self.free.size + self.ncon,
                           time_assembly_s=0.0, time_linear_solve_s=0.0)
+
+    @property
+    def pattern(self) -> Pattern:
+        """The CSC pattern of the bordered tangent in the solver's numbering (the band engine
+        builds it only for a sensitivity pass or a mass map)."""
+        if self._pattern is None:
+            self._pattern = Pattern(self.gmap[self.model.edofs], self.free.size, self.A)
+        return self._pattern
 
     def _term_matrix(self, rows, cols, vals, shape):
         """Term tangent triplets (global dofs) in the solver's numbering; rows or columns
@@ -307,7 +324,8 @@ class _Implicit:
         """:meth:`solve_step` on the band engine: the same Newton iteration (full Newton,
         the same stopping rule), with F, ε^VE, the stress, the internal force and the
         tangent from one serial pass (:func:`fourdp.fe.kernels.element_pass`) written
-        straight into the envelope that :class:`fourdp.fe.linsolve.Envelope` factorises."""
+        straight into the envelope, then the residual, its check, the LDLᵀ, the solve and
+        the update in one call (:func:`fourdp.fe.kernels.newton_update`)."""
         m = self.model
         a0, a1, a2 = bdf_coefficients(order, dt, hist["dt_prev"])
         st = m.material_state(t)
@@ -319,49 +337,42 @@ class _Implicit:
         f_ext = m.external_force(t)
         u = hist.get("u_start", hist["u_pred"]).copy()
         u[self.p_dofs] = self.prescribed.rhs(t)
+        extra = np.zeros(0)
         if self.inertia:
             h_u = a1 * hist["u"][0] + a2 * hist["u"][1]
             h_v = a1 * hist["v"][0] + a2 * hist["v"][1]
+            mass_pos, mass_val = self.mass_env[0], self.mass_env[1] * a0 * a0
         g = m.geometry
         conn = m.mesh.conn
-        free, rows = self.free, self.order
         env, data, index = self.envelope, self.env_data, self.env_index
         f = np.empty((m.mesh.n_nodes, self.dim))
         eve = np.empty(g.dNdX.shape[:2] + (self.dim, self.dim))
-        rhs = np.empty(free.size)
+        R, x = self.residual, self.env_x
         U = u.reshape(-1, self.dim)
+        half_L = 0.5 * self.L
         prev_step = np.inf
+        stats = self.stats
+        clock = _time.perf_counter
         for it in range(1, self.opt.max_newton + 1):
-            t_asm = _time.perf_counter()
-            f[:] = 0.0
-            data[:] = 0.0
+            t_asm = clock()
             kernels.element_pass(U, conn, g.dNdX, g.wdet, st.e4, h_eve, a0, st.lam, st.mu,
                                  st.tau, st.zz, zz_rate, lam_t, mu_t, f, eve, data, index, 2)
-            R = f.ravel() - f_ext
             if self.inertia:
-                v = a0 * u + h_u
-                R += self.M @ (a0 * v + h_v)
-                data[self.mass_env[0]] += self.mass_env[1] * a0 * a0
-            rhs[rows] = R[free]
-            np.negative(rhs, out=rhs)
-            if not np.all(np.isfinite(rhs)):
+                extra = self.M @ (a0 * (a0 * u + h_u) + h_v)
+                data[mass_pos] += mass_val
+            t_sol = clock()
+            status, step = kernels.newton_update(f.reshape(-1), f_ext, extra, self.free,
+                                                 self.order, env.first, env.ptr, data, x, u,
+                                                 R, half_L)
+            t_end = clock()
+            stats["time_assembly_s"] += t_sol - t_asm
+            stats["time_linear_solve_s"] += t_end - t_sol
+            if status == 1 or status == 2:    # a non-finite residual, a zero pivot
                 return None
-            t_sol = _time.perf_counter()
-            self.stats["time_assembly_s"] += t_sol - t_asm
-            try:
-                env.factor(data)
-                delta = env.solve(data, rhs)
-            except linsolve.SingularMatrix:   # a zero pivot: treat as a failed step
+            stats["factorizations"] += 1
+            if status:                        # diverging: a wild update, cut the step
                 return None
-            finally:
-                self.stats["time_linear_solve_s"] += _time.perf_counter() - t_sol
-            self.stats["factorizations"] += 1
-            du = delta[rows]
-            step = np.max(np.abs(du)) if du.size else 0.0
             theta = step / prev_step
-            if not (np.all(np.isfinite(delta)) and step <= 0.5 * self.L):
-                return None               # diverging: a wild update, cut the step
-            u[free] += du
             prev_step = step
             if step <= tol or (it > 1 and theta < 0.5 and theta / (1.0 - theta) * step <= tol):
                 kernels.element_pass(U, conn, g.dNdX, g.wdet, st.e4, h_eve, a0, st.lam,
@@ -373,9 +384,9 @@ class _Implicit:
                 if self.keep_tangent:        # for a sensitivity pass: J at the solution
                     F, E = m.kinematics(U)
                     S = m.stress(st, E, a0 * (E - st.e4[:, None]) + h_eve, zz_rate)
-                    extra = (self.mass_map[0], self.mass_map[1] * a0 * a0) \
+                    mass = (self.mass_map[0], self.mass_map[1] * a0 * a0) \
                         if self.inertia else None
-                    self.tangent = self._tangent(F, S, lam_t, mu_t, extra, None)
+                    self.tangent = self._tangent(F, S, lam_t, mu_t, mass, None)
                 return u, hist["lam"].copy(), eve, st.zz.copy(), v, reaction, it
         return None
 

@@ -24,7 +24,7 @@ from .. import plugin_checks
 from ..errors import UserError
 from ..materials import Material
 from .assembly import assemble_matrix, element_dofs
-from .constitutive import kelvin_voigt_stress, lame
+from .constitutive import kelvin_voigt_stress
 from .constraints import Constraints, History
 from .elements import reference_geometry
 from .kernels import deformation, green_strain_rate, internal_force, tangent_blocks
@@ -213,13 +213,25 @@ class Model:
         e4_m = np.zeros((nm, dim, dim))
         e4r_m = np.zeros((nm, dim, dim))
         zz_m, zzr_m = np.zeros(nm), np.zeros(nm)
+        plane_stress = dim == 2 and self.plane == "stress"
+        axes = np.arange(dim)
         for k, mat in enumerate(self.materials):
             E, nu, c, eps, rate = plugin_checks.material_at(mat, t)   # checked
-            lam_m[k], mu_m[k] = lame(E, nu, plane_stress=(dim == 2 and self.plane == "stress"))
+            # the formulas of constitutive.lame on floats (a step calls this once per
+            # material: numpy's 0-d arrays cost more than the arithmetic)
+            lam = nu * E / ((1.0 + nu) * (1.0 - 2.0 * nu))
+            mu = E / (2.0 * (1.0 + nu))
+            if plane_stress:
+                lam = 2.0 * lam * mu / (lam + 2.0 * mu)
+            lam_m[k], mu_m[k] = lam, mu
             tau_m[k] = c / E
-            R = _rotation(mat.orientation_deg, dim)
-            e4_m[k] = R @ np.diag(eps[:dim]) @ R.T
-            e4r_m[k] = R @ np.diag(rate[:dim]) @ R.T
+            if mat.orientation_deg == 0.0:           # R = I: R diag Rᵀ is the diagonal
+                e4_m[k, axes, axes] = eps[:dim]
+                e4r_m[k, axes, axes] = rate[:dim]
+            else:
+                R = _rotation(mat.orientation_deg, dim)
+                e4_m[k] = R @ np.diag(eps[:dim]) @ R.T
+                e4r_m[k] = R @ np.diag(rate[:dim]) @ R.T
             if dim == 2 and self.plane == "strain" and self.stimulus_zz:
                 zz_m[k], zzr_m[k] = -eps[2], -rate[2]
         idx = self.element_material
@@ -273,6 +285,8 @@ class Model:
         A's — on a strip B sits in A's cross-section; in 3D node C, farthest along z, is
         held along x (rotation about y). No alignment of the mesh with the axes is needed.
         """
+        if "supports" in self._cache:               # a rerun: the same support (a copy)
+            return Constraints(self.mesh.dim, list(self._cache["supports"].groups))
         X = self.mesh.X
         dim = self.mesh.dim
         c = X.mean(axis=0)
@@ -290,6 +304,7 @@ class Model:
         if dim == 3:
             cc = int(np.argmax(np.abs(d[:, 2]) - 1e-6 * np.linalg.norm(d[:, :2], axis=1)))
             cons.fix([cc], [0], "free-body support C")
+        self._cache["supports"] = Constraints(dim, list(cons.groups))
         return cons
 
     def simulate(self, times, options: SolverOptions | None = None, progress=None, *,
