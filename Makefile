@@ -4,7 +4,7 @@ VENV    ?= .venv
 PY      := $(VENV)/bin/python
 STAMP   := $(VENV)/.installed-stamp
 
-.PHONY: setup demo test bench lint clean bench-diagnose
+.PHONY: setup demo test bench lint clean bench-diagnose bench-diagnose-same
 
 $(STAMP): pyproject.toml
 	python3 -m venv $(VENV)
@@ -42,10 +42,17 @@ bench: $(STAMP)
 	$(PY) bench/sensitivities.py
 	$(PY) bench/scaling.py
 
-# The diagnosis proved on concealed effects (issue 6): one recording per candidate plus a
-# control, diagnosed blind; prints the confusion table, parameter recovery, RMS before and
-# after and the wall time per diagnosis (figures, not pass/fail; about 15-20 minutes).
+# The diagnosis on recordings another code made (issue 13, the benchmark that counts):
+# 7 effects x 2 seeds, truths from a hex27 slab 3x finer with each effect from its physics
+# (bench/independent_truth.py, cached in runs/independent/), diagnosed with the default
+# options; prints the confusion table, parameters against the truth, RMS after in sigma
+# and the wall time per diagnosis (figures, not pass/fail).
 bench-diagnose: $(STAMP)
+	$(PY) bench/diagnose_independent.py --jobs 2 --json runs/bench_diagnose_independent.json
+
+# The same-code benchmark (issue 6): one recording per candidate plus a control, made by
+# the candidates themselves on a finer quad9 mesh, diagnosed blind (about 15-20 minutes).
+bench-diagnose-same: $(STAMP)
 	$(PY) bench/diagnose.py --json runs/bench_diagnose.json
 
 lint: $(STAMP)

@@ -712,9 +712,10 @@ def baseline_case(case: TruthCase) -> TruthCase:
 def effect_size(case: TruthCase, nominal: str | Path = MODEL, **kw) -> dict:
     """How big the effect is: the largest marker displacement (mm) of the truth from its
     baseline (:func:`baseline_case`, same mesh and frames), when, and in σ of the case."""
-    a = clean_truth(case, nominal, **kw)["positions"]
+    truth = clean_truth(case, nominal, **kw)
     b = clean_truth(baseline_case(case), nominal, **kw)["positions"]
-    d = np.linalg.norm(a - b, axis=-1)
+    d = np.linalg.norm(truth["positions"] - b, axis=-1)
     k, m = np.unravel_index(int(d.argmax()), d.shape)
     return {"peak_mm": float(d.max()), "peak_sigma": float(d.max() / case.noise),
-            "rms_mm": float(np.sqrt(np.mean(d ** 2))), "frame": int(k), "marker": int(m)}
+            "rms_mm": float(np.sqrt(np.mean(d ** 2))), "frame": int(k), "marker": int(m),
+            "time": float(truth["times"][k])}
