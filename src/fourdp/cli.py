@@ -22,6 +22,7 @@ from rich.table import Table
 
 from .errors import SolverError, UserError
 from .modelfile import ModelSpec, load_model
+from .plugin_checks import metric_value
 from .plugins import Plugins, Registry, plugin_manager
 
 EXIT_USER, EXIT_SOLVER = 2, 3
@@ -135,10 +136,10 @@ def simulate(app: App, model_file: str, as_json: bool, output: str | None,
         "model_file": str(spec.source),
         "integrator": result.integrator,
         "tip": result.final[model.mesh.node_set("right_top")[0]].tolist(),
-        "chord_length": float(metrics.get("chord_length")().evaluate(result.positions,
-                                                                     model)[-1]),
-        "bending_angle_deg": float(metrics.get("bending_angle")().evaluate(result.positions,
-                                                                          model)[-1]),
+        "chord_length": metric_value(metrics.get("chord_length")(), result.positions, model,
+                                     result.times),
+        "bending_angle_deg": metric_value(metrics.get("bending_angle")(), result.positions,
+                                          model, result.times),
         "steps": int(result.stats["steps"]),
         "newton_iterations": int(result.stats["newton_iterations"]),
         "wall_time_s": float(result.stats["wall_time_s"]),

@@ -51,7 +51,8 @@ class Material:
     def stimulus_strain_rate(self, t: float) -> np.ndarray:
         """d/dt of :meth:`stimulus_strain`; a central difference unless overridden."""
         h = 1e-6 * max(1.0, abs(t))
-        return (self.stimulus_strain(t + h) - self.stimulus_strain(max(t - h, 0.0))) \
+        return (np.asarray(self.stimulus_strain(t + h), float)
+                - np.asarray(self.stimulus_strain(max(t - h, 0.0)), float)) \
             / (t + h - max(t - h, 0.0))
 
     def eigenstrain(self, t: float) -> tuple[np.ndarray, np.ndarray]:

@@ -261,10 +261,11 @@ def term_evaluate(term, u, t: float, ndof: int):
 
 # -- metrics --------------------------------------------------------------------------------
 
-def metric_call(metric, method: str, positions, model, times=None):
+def metric_call(metric, method: str, positions, model, times=None, rows: int | None = None):
     """``metric.<method>(positions, model)`` checked. ``evaluate`` / ``evaluate_signed``:
     one finite number per frame (nt,); ``gradient``: (nn, dim); ``residuals``: None or a
-    finite vector; ``residuals_gradient``: (m, nn, dim). ``times`` (s) name a bad frame."""
+    finite vector; ``residuals_gradient``: (m, nn, dim), m = ``rows`` (the residuals'
+    count) when given. ``times`` (s) name a bad frame."""
     P = np.asarray(positions)
     nt = P.shape[0] if P.ndim == 3 else 1
     nn, dim = P.shape[-2], P.shape[-1]
@@ -287,8 +288,9 @@ def metric_call(metric, method: str, positions, model, times=None):
         return _array(value, metric, call, (None,), "it must return None or a 1-D array of "
                       "finite residuals", method)
     if method == "residuals_gradient":
-        return _array(value, metric, call, (None, nn, dim), f"it must return finite "
-                      f"d(residuals)/d(positions), shape (m, {nn}, {dim})", method)
+        m = "m" if rows is None else str(rows)
+        return _array(value, metric, call, (rows, nn, dim), f"it must return finite "
+                      f"d(residuals)/d(positions), shape ({m}, {nn}, {dim})", method)
     raise ValueError(f"unknown metric method {method!r}")
 
 

@@ -48,6 +48,7 @@ from .design.designfile import DesignSpec, load_design
 from .design.loop import run_design
 from .errors import SolverError, UserError
 from .modelfile import build_model
+from .plugin_checks import metric_value
 from .plugins import Plugins, plugin_manager
 
 METHODS = ("linear", "monte_carlo", "both")
@@ -176,7 +177,8 @@ class _Evaluator:
             data = paths.with_values(self.spec.model_data, values)
             ms = build_model(data, self.spec.model_source, self.plugins)
             result = ms.model.simulate(ms.times, ms.options)
-            self.cache[key] = float(self.spec.metric.evaluate(result.positions, ms.model)[-1])
+            self.cache[key] = metric_value(self.spec.metric, result.positions, ms.model,
+                                           result.times)
             self.runs += 1
         return self.cache[key]
 

@@ -23,6 +23,7 @@ import numpy as np
 
 from ..atomic import replacing
 from ..errors import SolverError, UserError
+from ..plugin_checks import metric_call, metric_value
 from ..plugins import Plugins, plugin_manager
 from . import record
 from .check import check_design, model_at
@@ -102,8 +103,10 @@ class DesignSimulator:
                 raise
             raise UserError(f"optimizer {spec.optimizer_name!r} needs sensitivities: "
                             f"{exc.message}", file=str(spec.source), field="optimizer") from None
-        metrics = np.array([m.evaluate(result.positions, ms.model)[-1] for m in spec.metrics])
-        signed = spec.metric.evaluate_signed(result.positions, ms.model)[-1]
+        metrics = np.array([metric_value(m, result.positions, ms.model, result.times)
+                            for m in spec.metrics])
+        signed = metric_call(spec.metric, "evaluate_signed", result.positions, ms.model,
+                             result.times)[-1]
         jac = res = rjac = None
         if gradient:
             jac = np.array([metric_sensitivity(m, sens) for m in spec.metrics])
@@ -123,7 +126,7 @@ def _residuals(objectives, metrics, jac, sens, result, model):
             res.append([(metrics[i] - o.target) / o.scale])
             rjac.append(jac[i:i + 1] / o.scale)
         else:
-            res.append(o.metric.residuals(result.positions, model) / o.scale)
+            res.append(metric_call(o.metric, "residuals", result.positions, model) / o.scale)
             rjac.append(dr / o.scale)
     return np.concatenate(res), np.vstack(rjac)
 

@@ -46,6 +46,7 @@ import numpy as np
 
 from ..errors import UserError
 from ..fe.integrators import Step, bdf_coefficients, interpolate_outputs
+from ..plugin_checks import metric_call, metric_value
 from ..results import Result
 
 #: relative step of the central differences of the residual (and of the mesh mapping):
@@ -219,10 +220,10 @@ def metric_sensitivity(metric, sens: Sensitivities) -> np.ndarray:
     d(positions)/dp, plus its explicit dependence on the model at fixed positions."""
     P = sens.result.positions
     model = sens.result.model
-    grad = metric.gradient(P, model)                      # (nn, dim)
+    grad = metric_call(metric, "gradient", P, model)      # (nn, dim)
     total = np.einsum("nd,ndk->k", grad, sens.d_positions(-1))
     for k, (mp, mm) in enumerate(sens.models_pm):
-        total[k] += (metric.evaluate(P, mp)[-1] - metric.evaluate(P, mm)[-1]) / (2 * sens.h[k])
+        total[k] += (metric_value(metric, P, mp) - metric_value(metric, P, mm)) / (2 * sens.h[k])
     return total
 
 
@@ -231,11 +232,14 @@ def residual_sensitivity(metric, sens: Sensitivities) -> np.ndarray | None:
     and ``residuals_gradient``, e.g. shape_distance); None if it has none."""
     P = sens.result.positions
     model = sens.result.model
-    if metric.residuals(P, model) is None:
+    r = metric_call(metric, "residuals", P, model)
+    if r is None:
         return None
-    total = np.einsum("mnd,ndk->mk", metric.residuals_gradient(P, model), sens.d_positions(-1))
+    dr = metric_call(metric, "residuals_gradient", P, model, rows=r.size)
+    total = np.einsum("mnd,ndk->mk", dr, sens.d_positions(-1))
     for k, (mp, mm) in enumerate(sens.models_pm):
-        total[:, k] += (metric.residuals(P, mp) - metric.residuals(P, mm)) / (2 * sens.h[k])
+        total[:, k] += (metric_call(metric, "residuals", P, mp)
+                        - metric_call(metric, "residuals", P, mm)) / (2 * sens.h[k])
     return total
 
 
@@ -251,5 +255,5 @@ def finite_difference_check(model_at, x, times, options, metrics: Sequence, k: i
         xs[k] += sign * hk
         m = model_at(xs)
         r = m.simulate(times, options, schedule=schedule)
-        vals.append([metric.evaluate(r.positions, m)[-1] for metric in metrics])
+        vals.append([metric_value(metric, r.positions, m, r.times) for metric in metrics])
     return (np.array(vals[0]) - np.array(vals[1])) / (2 * hk)
