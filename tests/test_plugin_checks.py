@@ -431,3 +431,102 @@ def test_a_plugin_file_loaded_from_a_path_is_named(tmp_path):
     cls = fourdp.plugin_manager([tmp_path]).materials.get("g_file")
     assert plugin_checks.plugin_file(cls("x", E=1.0, nu=0.3)) == str(tmp_path / "p.py")
 
+
+# -- plugin loading (item 7) ---------------------------------------------------------------
+
+FOAM = '''
+import fourdp
+
+class Foam(fourdp.Material):
+    kind = "foam"
+
+@fourdp.hookimpl
+def fourdp_register_materials():
+    return [Foam]
+'''
+
+FORGOTTEN = '''
+import fourdp
+
+class Cork(fourdp.Material):
+    kind = "cork"
+
+def fourdp_register_materials():          # no @fourdp.hookimpl: pluggy never sees it
+    return [Cork]
+'''
+
+
+@pytest.fixture
+def myplugins(tmp_path, monkeypatch) -> Path:
+    d = tmp_path / "myplugins"
+    d.mkdir()
+    (d / "foam.py").write_text(FOAM, encoding="utf-8")
+    monkeypatch.chdir(tmp_path)
+    monkeypatch.delenv("FOURDP_PLUGINS", raising=False)
+    return d
+
+
+def listed(result) -> list[str]:
+    import json
+    assert result.exit_code == 0, result.output
+    return [row["name"] for row in json.loads(result.stdout)["materials"]]
+
+
+@pytest.mark.parametrize("args, env", [
+    (["--plugins", "myplugins"], "{abs}"),                         # relative + absolute
+    (["--plugins", "myplugins/foam.py"], "{abs}/foam.py"),
+    (["--plugins", "myplugins", "--plugins", "./myplugins/foam.py"], ""),   # dir + its file
+    (["--plugins", "myplugins/../myplugins"], "{abs}/"),
+])
+def test_one_plugin_file_reached_twice_is_loaded_once(myplugins, args, env):
+    result = CliRunner().invoke(studyctl, args + ["plugins", "--json"],
+                                env={"FOURDP_PLUGINS": env.format(abs=myplugins)})
+    assert listed(result).count("foam") == 1
+
+
+def test_a_study_naming_a_plugin_the_environment_loaded_too(myplugins, monkeypatch):
+    """A study's ``plugins = [...]`` (resolved against the study) plus FOURDP_PLUGINS."""
+    monkeypatch.setenv("FOURDP_PLUGINS", "myplugins")
+    base = fourdp.plugin_manager()
+    again = base.with_paths([myplugins / "foam.py", myplugins / ".." / "myplugins"])
+    assert again is base and "foam" in base.materials
+
+
+@pytest.mark.parametrize("args, env, field", [
+    (["--plugins", "nope"], "", "--plugins"),
+    ([], "nope", "FOURDP_PLUGINS"),
+    ([], f"myplugins{__import__('os').pathsep}nope", "FOURDP_PLUGINS"),
+    ([], "myplugins/foam.txt", "FOURDP_PLUGINS"),
+])
+def test_a_plugin_path_that_does_not_exist_is_refused_alike(myplugins, args, env, field):
+    (myplugins / "foam.txt").write_text("not a plugin")
+    result = CliRunner().invoke(studyctl, args + ["plugins"], env={"FOURDP_PLUGINS": env})
+    assert result.exit_code == 2, result.output
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and result.stdout == ""
+    bad = env.split(__import__("os").pathsep)[-1] if env else "nope"
+    assert lines[0] == (f"error: {bad}: field '{field}': not found: give a plugin directory "
+                        "or a .py file"), lines[0]
+
+
+def test_a_plugin_file_that_registers_no_hook_is_a_warning_naming_it(myplugins, caplog):
+    """One warning line naming the file (on the fourdp.plugins logger: stderr when logging
+    is not set up, as in studyctl), once per process; the rest loads."""
+    import subprocess
+    import sys
+    cork = myplugins / "cork.py"
+    cork.write_text(FORGOTTEN, encoding="utf-8")
+    line = (f"warning: plugin file {cork.resolve()} registers no hook: no function in it is "
+            "decorated @fourdp.hookimpl and named after a hook of fourdp.hookspecs (e.g. "
+            "fourdp_register_materials); it adds nothing")
+    with caplog.at_level("WARNING", logger="fourdp.plugins"):
+        plugins = fourdp.plugin_manager([myplugins])
+        fourdp.plugin_manager([myplugins]).with_paths([cork])
+    assert plugins.warnings == [line] and "foam" in plugins.materials
+    assert [r.getMessage() for r in caplog.records] == [line]
+    studyctl_script = Path(sys.executable).parent / "studyctl"
+    out = subprocess.run([str(studyctl_script), "--plugins", "myplugins", "plugins", "--json"], capture_output=True, text=True,
+                         env={**__import__("os").environ, "FOURDP_PLUGINS": ""})
+    assert out.returncode == 0, out.stderr
+    assert out.stderr.strip().splitlines() == [line]
+    assert "foam" in out.stdout and "cork" not in out.stdout

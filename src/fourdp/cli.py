@@ -40,12 +40,7 @@ class App:
     @property
     def plugins(self) -> Plugins:
         """Built on first use, so commands that need no plugins never load them."""
-        if self._plugins is None:
-            for d in self.plugin_dirs:
-                path = Path(d)
-                if not (path.is_dir() or (path.is_file() and path.suffix == ".py")):
-                    raise UserError("not found: give a plugin directory or a .py file",
-                                    file=d, field="--plugins")
+        if self._plugins is None:       # checks --plugins and FOURDP_PLUGINS alike
             self._plugins = plugin_manager(self.plugin_dirs, trace=self.trace_hooks)
         return self._plugins
 

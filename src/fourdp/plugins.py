@@ -86,11 +86,12 @@ class Plugins:
     def __init__(self, pm: pluggy.PluginManager, *, paths: tuple[str, ...] = (),
                  trace: bool = False, entry_points: bool = True,
                  failures: list[PluginFailure] | None = None, on_failure=None,
-                 distributions: dict | None = None):
+                 distributions: dict | None = None, warnings: list[str] | None = None):
         self.pm = pm
         self.distributions = dict(distributions or {})    # entry-point name → distribution
         self.paths, self.trace, self.entry_points = tuple(paths), trace, entry_points
         self.failures = list(failures or [])
+        self.warnings = list(warnings or [])    # e.g. a plugin file that registers no hook
         self._on_failure = on_failure
         self._user = {id(p) for p in self.pm.get_plugins()
                       if (self.pm.get_name(p) or "").startswith("file:")}
@@ -101,8 +102,11 @@ class Plugins:
         self.candidates = self._collect("candidate", "name", "fourdp_register_candidates")
 
     def with_paths(self, extra) -> "Plugins":
-        """A new manager with more plugin directories or files (a study's own)."""
-        extra = [str(p) for p in extra if str(p) not in self.paths]
+        """A new manager with more plugin directories or files (a study's own); one that
+        is already loaded — by any spelling of its path — adds nothing."""
+        extra = [str(p) for p in dict.fromkeys(_resolved(p) for p in extra)
+                 if str(p) not in self.paths and p.exists() and any(
+                     self.pm.get_plugin(f"file:{f}") is None for f in _plugin_files(p))]
         if not extra:
             return self
         return plugin_manager(self.paths + tuple(extra), trace=self.trace,
@@ -168,9 +172,14 @@ def plugin_manager(plugin_dirs: Iterable[str | Path] = (), *, trace: bool = Fals
                    entry_points: bool = True, on_failure=None, _env: bool = True) -> Plugins:
     """Build a fresh manager: hookspecs, entry points, then one-file plugins.
 
-    ``plugin_dirs`` are directories of one-file plugins or single ``.py`` files; the
-    ``FOURDP_PLUGINS`` path list adds more. ``on_failure(PluginFailure)`` hears of each
-    skipped entry-point plugin (default: a warning on the ``fourdp.plugins`` logger).
+    ``plugin_dirs`` are directories of one-file plugins or single ``.py`` files (the
+    command line's ``--plugins``); the ``FOURDP_PLUGINS`` path list adds more. Both are
+    checked the same way (one that does not exist is a :class:`UserError` naming it and
+    where it was given) and compared by resolved path, so one file reached twice — relative
+    and absolute, through a directory and by name — is loaded once. A file that
+    registers no hook is a warning line naming it (``Plugins.warnings``).
+    ``on_failure(PluginFailure)`` hears of each skipped entry-point plugin (default: a
+    warning on the ``fourdp.plugins`` logger).
     """
     pm = pluggy.PluginManager("fourdp")
     pm.add_hookspecs(hookspecs)
@@ -180,18 +189,20 @@ def plugin_manager(plugin_dirs: Iterable[str | Path] = (), *, trace: bool = Fals
         for failure in _load_entry_points(pm, distributions):
             failures.append(failure)
             _notify(failure, on_failure)
-    dirs = [str(d) for d in plugin_dirs]
+    given = [(d, "--plugins") for d in plugin_dirs]
     env = os.environ.get("FOURDP_PLUGINS") if _env else None
     if env:
-        dirs.extend(p for p in env.split(os.pathsep) if p and p not in dirs)
+        given.extend((p, "FOURDP_PLUGINS") for p in env.split(os.pathsep) if p)
+    dirs = list(dict.fromkeys(_plugin_path(d, where) for d, where in given))
+    warnings: list[str] = []
     for d in dirs:
-        d = Path(d)
-        files = [d] if d.is_file() else sorted(d.glob("*.py"))
-        for path in files:
-            if not path.name.startswith("_") or path == d:
-                name = f"file:{path}"
-                if pm.get_plugin(name) is None:
-                    pm.register(_load_file(path), name=name)
+        for path in _plugin_files(d):
+            name = f"file:{path}"
+            if pm.get_plugin(name) is None:
+                module = _load_file(path)
+                pm.register(module, name=name)
+                if not pm.get_hookcallers(module):
+                    warnings.append(_no_hooks(path))
     try:
         pm.check_pending()
     except pluggy.PluginValidationError as exc:
@@ -199,8 +210,47 @@ def plugin_manager(plugin_dirs: Iterable[str | Path] = (), *, trace: bool = Fals
     if trace:
         pm.trace.root.setwriter(lambda msg: sys.stderr.write(msg))
         pm.enable_tracing()
-    return Plugins(pm, paths=tuple(dirs), trace=trace, entry_points=entry_points,
-                   failures=failures, on_failure=on_failure, distributions=distributions)
+    return Plugins(pm, paths=tuple(str(d) for d in dirs), trace=trace,
+                   entry_points=entry_points, failures=failures, on_failure=on_failure,
+                   distributions=distributions, warnings=warnings)
+
+
+def _resolved(path) -> Path:
+    return Path(path).expanduser().resolve()
+
+
+def _plugin_files(d: Path) -> list[Path]:
+    """The plugin files a resolved directory or file stands for: the file itself, or every
+    ``*.py`` in the directory not starting with ``_``, resolved."""
+    if d.is_file():
+        return [d]
+    return [_resolved(p) for p in sorted(d.glob("*.py")) if not p.name.startswith("_")]
+
+
+def _plugin_path(path, where: str) -> Path:
+    """A plugin directory or ``.py`` file, resolved; one that is neither is a one-line
+    error naming it and where it was given (``--plugins`` or ``FOURDP_PLUGINS``)."""
+    full = _resolved(path)
+    if not (full.is_dir() or (full.is_file() and full.suffix == ".py")):
+        raise UserError("not found: give a plugin directory or a .py file", file=str(path),
+                        field=where)
+    return full
+
+
+#: plugin files already warned about in this process (a study's manager rebuilds the
+#: command line's with its own paths: the same file is not reported twice)
+_WARNED: set[str] = set()
+
+
+def _no_hooks(path: Path) -> str:
+    """Warn, once per process, that a plugin file registers nothing."""
+    message = (f"warning: plugin file {path} registers no hook: no function in it is "
+               "decorated @fourdp.hookimpl and named after a hook of fourdp.hookspecs "
+               "(e.g. fourdp_register_materials); it adds nothing")
+    if str(path) not in _WARNED:
+        _WARNED.add(str(path))
+        log.warning("%s", message)
+    return message
 
 
 def _load_entry_points(pm: pluggy.PluginManager, distributions: dict) -> list[PluginFailure]:
