@@ -359,9 +359,10 @@ def _element_pass(dim_tag, node_tag, u, conn, dNdX, wdet, e4, h_eve, a0, lam, mu
     ``env`` (zeroed first), each element's entry (p, q) added at ``env_index`` (nel, m, m:
     the data position of entry (p, q) of the
     element matrix, −1 for an entry that is not stored — above the diagonal in the
-    solver's numbering, or of an eliminated dof). The element matrix is summed in blocks
-    (i, k), i ≤ k (the others are their transposes), over node pairs (a, c) with the
-    innermost loop over c, which vectorises.
+    solver's numbering, or of an eliminated dof). The element matrix is formed in blocks
+    (i, k), i ≤ k (the others are their transposes), each as Σ_q G_q A_q G_qᵀ: about half
+    the multiply-adds of the sums of :func:`_tangent_blocks`, in dot products over the
+    points that vectorise (the same matrix to round-off).
     """
     nel, nq = dNdX.shape[0], dNdX.shape[1]
     dim = len(dim_tag)
@@ -370,20 +371,17 @@ def _element_pass(dim_tag, node_tag, u, conn, dNdX, wdet, e4, h_eve, a0, lam, mu
     S = np.empty((dim, dim))
     ev = np.empty((dim, dim))
     P = np.empty((dim, dim))
-    b = np.empty((dim, nen))          # b[i, a] = (F ∇N_a)_i
-    Sg = np.empty((dim, nen))         # Sg[i, a] = (S ∇N_a)_i
-    gT = np.empty((dim, nen))
-    FFt = np.empty((dim, dim))
-    gg = np.empty((nen, nen))
-    geo = np.empty((nen, nen))
-    K = np.zeros((dim, dim, nen, nen))  # K[i, k, a, c]: element entry (a·dim + i, c·dim + k)
+    nb = dim * (dim + 1) // 2          # blocks (i, k), i ≤ k, numbered row by row
+    nqd = nq * dim
+    A = np.empty((dim, dim))
+    T = np.empty((nb, nen, nqd))       # T[blk, a, q·dim + L] = (∇N A)_aL at point q
+    Gf = np.empty((nen, nqd))          # Gf[c, q·dim + L] = ∂N_c/∂X_L at point q
+    K = np.empty((nb, nen, nen))       # K[blk, a, c]: entry (a·dim + i, c·dim + k)
     if mode >= 1:
         f[:] = 0.0
     if mode == 2:
         env[:] = 0.0
     for e in range(nel):
-        if mode == 2:
-            K[:] = 0.0
         for q in range(nq):
             g = dNdX[e, q]
             for i in range(dim):
@@ -435,62 +433,47 @@ def _element_pass(dim_tag, node_tag, u, conn, dNdX, wdet, e4, h_eve, a0, lam, mu
                     f[nd, i] += s
             if mode != 2:
                 continue
-            # λ b_a⊗b_c + μ[(FFᵀ)(g_a·g_c) + b_c⊗b_a] + (g_aᵀ S g_c) I, times the weight
+            # block (i, k) of the tangent at this point is G A Gᵀ with G = ∇N (nen × dim)
+            # and A = λw F_iᵀF_k + μw (F_kᵀF_i + (F_i·F_k) I) + δ_ik w S (F_i: row i of F):
+            # λ b_a⊗b_c + μ[(FFᵀ)(g_a·g_c) + b_c⊗b_a] + (g_aᵀ S g_c) I of _tangent_blocks.
+            # T = G A is kept for every point, the sum over the points is one dot product
+            # per entry (below)
             la = lam_t[e] * w
             m = mu_t[e] * w
             for a in range(nen):
                 for J in range(dim):
-                    gT[J, a] = g[a, J]
+                    Gf[a, q * dim + J] = g[a, J]
+            blk = 0
             for i in range(dim):
-                for a in range(nen):
-                    s = 0.0
-                    t = 0.0
-                    for J in range(dim):
-                        s += Fq[i, J] * g[a, J]
-                        t += S[i, J] * g[a, J]
-                    b[i, a] = s
-                    Sg[i, a] = t
-            for i in range(dim):
-                for k in range(dim):
-                    s = 0.0
-                    for J in range(dim):
-                        s += Fq[i, J] * Fq[k, J]
-                    FFt[i, k] = s * m
-            for a in range(nen):
-                gga = gg[a]
-                geoa = geo[a]
-                for c in range(nen):
-                    gga[c] = 0.0
-                    geoa[c] = 0.0
-                for J in range(dim):
-                    ga = g[a, J]
-                    gTJ = gT[J]
-                    SgJ = Sg[J]
-                    for c in range(nen):
-                        gga[c] += ga * gTJ[c]
-                        geoa[c] += ga * SgJ[c]
-                for c in range(nen):
-                    geoa[c] *= w
-            for i in range(dim):
-                bi = b[i]
                 for k in range(i, dim):
-                    bk = b[k]
-                    fik = FFt[i, k]
-                    Kik = K[i, k]
-                    for a in range(nen):
-                        lbi = la * bi[a]
-                        mbk = m * bk[a]
-                        row = Kik[a]
-                        gga = gg[a]
-                        for c in range(nen):
-                            row[c] += lbi * bk[c] + fik * gga[c] + mbk * bi[c]
+                    fik = 0.0
+                    for J in range(dim):
+                        fik += Fq[i, J] * Fq[k, J]
+                    for J in range(dim):
+                        for L in range(dim):
+                            A[J, L] = la * Fq[i, J] * Fq[k, L] + m * Fq[k, J] * Fq[i, L]
+                        A[J, J] += m * fik
                     if i == k:
-                        for a in range(nen):
-                            row = Kik[a]
-                            geoa = geo[a]
-                            for c in range(nen):
-                                row[c] += geoa[c]
+                        for J in range(dim):
+                            for L in range(dim):
+                                A[J, L] += w * S[J, L]
+                    for a in range(nen):
+                        for L in range(dim):
+                            s = 0.0
+                            for J in range(dim):
+                                s += g[a, J] * A[J, L]
+                            T[blk, a, q * dim + L] = s
+                    blk += 1
         if mode == 2:
+            # K_ik[a, c] = Σ_points T_ik[a] · G[c]; the blocks i = k are symmetric in (a, c),
+            # the blocks k < i the transposes of (k, i)
+            blk = 0
+            for i in range(dim):
+                for k in range(i, dim):
+                    for a in range(nen):
+                        for c in range(a if i == k else 0, nen):
+                            K[blk, a, c] = _dot(T[blk, a], Gf[c], nqd)
+                    blk += 1
             for a in range(nen):
                 for i in range(dim):
                     idx = env_index[e, a * dim + i]
@@ -498,7 +481,23 @@ def _element_pass(dim_tag, node_tag, u, conn, dNdX, wdet, e4, h_eve, a0, lam, mu
                         for k in range(dim):
                             p = idx[c * dim + k]
                             if p >= 0:
-                                env[p] += K[i, k, a, c] if i <= k else K[k, i, c, a]
+                                if i < k:
+                                    env[p] += K[i * dim - i * (i - 1) // 2 + k - i, a, c]
+                                elif i > k:
+                                    env[p] += K[k * dim - k * (k - 1) // 2 + i - k, c, a]
+                                elif c >= a:
+                                    env[p] += K[i * dim - i * (i - 1) // 2, a, c]
+                                else:
+                                    env[p] += K[i * dim - i * (i - 1) // 2, c, a]
+
+
+@njit(cache=True, fastmath={"reassoc"}, inline="always")
+def _dot(a, b, n):
+    """Σ a[j] b[j], j < n, reassociated (so that it vectorises)."""
+    s = 0.0
+    for j in range(n):
+        s += a[j] * b[j]
+    return s
 
 
 @njit(cache=True, fastmath={"reassoc"})
