@@ -1,4 +1,10 @@
-"""The result of one forward simulation, as arrays, as xarray and as an HDF5 file."""
+"""The result of one forward simulation, as arrays, as xarray and as an HDF5 file.
+
+How to read one is in ``docs/results.md``: dims (time, node, axis), the as-printed
+positions and connectivity, and the mesh's node and element sets (``node_sets``,
+``element_sets``: boolean masks over nodes and elements, one row per set name) so that a
+result file alone says which nodes are the tips, ends and layers.
+"""
 
 from __future__ import annotations
 
@@ -48,9 +54,19 @@ class Result:
             "connectivity": mesh.conn,
             "element_material": self.model.element_material,
         }
+        sets = {}
+        for var, dim, named, n in (("node_sets", "node_set", mesh.node_sets, mesh.n_nodes),
+                                   ("element_sets", "element_set", mesh.element_sets,
+                                    mesh.n_elements)):
+            names = sorted(named)
+            mask = np.zeros((len(names), n), bool)
+            for k, name in enumerate(names):
+                mask[k, named[name]] = True
+            data[var] = mask
+            sets[dim] = names
         if self.reactions is not None:
             data["reaction"] = self.reactions.reshape(mesh.X.shape)
-        return _dataset(data, self.times, mesh.dim, self._attrs())
+        return _dataset(data, self.times, mesh.dim, self._attrs(), sets)
 
     def _attrs(self) -> dict:
         from . import __version__
@@ -81,16 +97,20 @@ class Result:
                                      compression_opts=1)
                 d.attrs.update(schema.attrs(name))
                 d.attrs["dims"] = json.dumps(list(var.dims))
+                if name in ("node_sets", "element_sets"):
+                    d.attrs["names"] = json.dumps(list(ds[var.dims[0]].values))
         return path
 
 
-def _dataset(data: dict, times: np.ndarray, dim: int, attrs: dict) -> xr.Dataset:
+def _dataset(data: dict, times: np.ndarray, dim: int, attrs: dict,
+             sets: dict | None = None) -> xr.Dataset:
     variables = {}
     for name, values in data.items():
         variables[name] = xr.Variable(schema.dims(name), np.asarray(values),
                                       attrs=schema.attrs(name))
     coords = {"time": xr.Variable(("time",), np.asarray(times), attrs=schema.attrs("time")),
               "axis": list(schema.AXIS_NAMES[:dim])}
+    coords.update({name: list(values) for name, values in (sets or {}).items()})
     return xr.Dataset(variables, coords=coords, attrs=attrs)
 
 
@@ -104,7 +124,30 @@ def open_result(path: str | Path) -> xr.Dataset:
             attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
             times = f["time"][()]
             data = {name: f[name][()] for name in f if name != "time"}
+            sets = {schema.dims(name)[0]: json.loads(f[name].attrs["names"])
+                    for name in ("node_sets", "element_sets") if name in f}
     except OSError as exc:
         raise UserError(f"not a fourdp result file ({exc})", file=str(path)) from None
     dim = data["reference_position"].shape[1]
-    return _dataset(data, times, dim, attrs)
+    return _dataset(data, times, dim, attrs, sets)
+
+
+def node_set(ds: xr.Dataset, name: str) -> np.ndarray:
+    """The node indices of a named node set of a result (``open_result`` or
+    ``Result.to_xarray``), ascending; a one-line error lists the names it has."""
+    return _members(ds, "node_sets", "node_set", name)
+
+
+def element_set(ds: xr.Dataset, name: str) -> np.ndarray:
+    """The element indices of a named element set of a result, ascending."""
+    return _members(ds, "element_sets", "element_set", name)
+
+
+def _members(ds, var: str, dim: str, name: str) -> np.ndarray:
+    if var not in ds:
+        raise UserError(f"this result has no {var} (written before fourdp recorded them)")
+    names = [str(n) for n in ds[dim].values]
+    if name not in names:
+        raise UserError(f"unknown {dim.replace('_', ' ')} {name!r}; the result has: "
+                        + ", ".join(names))
+    return np.flatnonzero(ds[var].values[names.index(name)])

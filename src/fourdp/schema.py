@@ -15,6 +15,8 @@ VARIABLES: dict[str, tuple[tuple[str, ...], str, str]] = {
     "connectivity": (("element", "local_node"), "1", "element node indices"),
     "element_material": (("element",), "1", "index into the material list"),
     "reaction": (("node", "axis"), "N", "constraint reaction at the final time"),
+    "node_sets": (("node_set", "node"), "1", "1 where the node is in the named node set (left, right_top, …)"),
+    "element_sets": (("element_set", "element"), "1", "1 where the element is in the named element set (the layers, the base, all)"),
     # one row per forward simulation of an inverse design (Algorithm 1)
     "design_value": (("iteration", "variable"), "", "design variable values (units per variable)"),
     "metric": (("iteration",), "", "predicted shape metric D_pred (unit in the metric attr)"),
