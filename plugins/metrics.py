@@ -28,6 +28,12 @@ per frame, so angles can be followed continuously. Points are named by a node se
   a magnitude. A free strip has no fixed part: the angle is then measured from the
   left-bottom corner relative to the current direction of the first bottom element edge.
 
+``tip_tangent_angle`` — θ_t, the direction of the strip at its tip: the tangent of a node
+  row (default ``bottom``) at its last node, from the last element's own interpolation
+  of the row, measured from +x on a fixed part and from the row's tangent at its first
+  node on a free strip; on a circular arc of curvature κ and length s it is κ s, twice
+  the chord angle ``bending_angle`` of the same arc.
+
 ``bending_angle_arc`` — the arc angle of a circle fitted (least squares, Kåsa) to the
   bent part of a node row (default ``bottom``, the nodes right of the anchor)::
 
@@ -254,6 +260,85 @@ class BendingAngle(fourdp.Metric):
             de = _dangle(P[edge[1], :2] - P[edge[0], :2])
             g[edge[1], :2] -= sign * de
             g[edge[0], :2] += sign * de
+        return g
+
+
+def end_tangent_weights(X: np.ndarray, order: int) -> tuple[np.ndarray, np.ndarray]:
+    """Weights c_k with t = Σ c_k x_k the tangent dx/dX at each end of a row whose
+    reference coordinates along it are X (ascending): the derivative of the Lagrange
+    polynomial of the end element (``order`` + 1 nodes: the element's own interpolation of
+    its edge) at its end node. Returns (first end's weights, last end's), each over the
+    first / last order + 1 nodes."""
+    def derivative_at(xs, at):
+        c = np.zeros(len(xs))
+        for k in range(len(xs)):
+            others = [j for j in range(len(xs)) if j != k]
+            denom = np.prod([xs[k] - xs[j] for j in others])
+            c[k] = sum(np.prod([at - xs[j] for j in others if j != m]) for m in others) / denom
+        return c
+    n = order + 1
+    return derivative_at(X[:n], X[0]), derivative_at(X[-n:], X[-1])
+
+
+class TipTangentAngle(fourdp.Metric):
+    name = "tip_tangent_angle"
+    unit = "deg"
+    description = "θ_t: angle of the tangent at the tip of a node row (default bottom)"
+
+    REFERENCES = ("auto", "x", "start")
+
+    def __init__(self, row="bottom", reference="auto"):
+        if reference not in self.REFERENCES:
+            raise UserError(f"unknown reference {reference!r}; allowed: "
+                            + ", ".join(self.REFERENCES))
+        self.row, self.reference = row, reference
+
+    @classmethod
+    def from_table(cls, table):
+        return cls(**_options(table, ("row", "reference")))
+
+    def _parts(self, model):
+        """(row nodes, start weights, tip weights, whether measured from the start)."""
+        nodes = row(model, self.row)
+        order = 1 if model.mesh.family.simplex else model.mesh.family.order
+        if len(nodes) < order + 1:
+            raise UserError(f"row {self.row!r} has {len(nodes)} nodes: too few for a tangent")
+        c0, c1 = end_tangent_weights(model.mesh.X[nodes, 0], order)
+        start = self.reference == "start" or (self.reference == "auto"
+                                               and fixed_anchor(model) is None)
+        return nodes, c0, c1, start
+
+    def _angle(self, positions, model):
+        """The signed, unwrapped tip-tangent angle (rad) per frame."""
+        P = np.asarray(positions, float)
+        P = P[None] if P.ndim == 2 else P
+        nodes, c0, c1, start = self._parts(model)
+        n = len(c1)
+        t = np.einsum("k,fkd->fd", c1, P[:, nodes[-n:], :2])
+        ang = np.arctan2(t[:, 1], t[:, 0])
+        if start:
+            t0 = np.einsum("k,fkd->fd", c0, P[:, nodes[:n], :2])
+            ang = ang - np.arctan2(t0[:, 1], t0[:, 0])
+        ang = np.unwrap(ang)
+        # continuous from the as-printed angle (0 for a straight row)
+        return ang - 2 * np.pi * np.round(ang[0] / (2 * np.pi))
+
+    def evaluate(self, positions, model):
+        return np.abs(np.degrees(self._angle(positions, model)))
+
+    def gradient(self, positions, model):
+        hist = np.asarray(positions, float)
+        hist = hist[None] if hist.ndim == 2 else hist
+        sign = np.sign(self._angle(hist, model)[-1]) * np.degrees(1.0)
+        P = hist[-1]
+        nodes, c0, c1, start = self._parts(model)
+        n = len(c1)
+        g = np.zeros_like(P)
+        t = c1 @ P[nodes[-n:], :2]
+        g[nodes[-n:], :2] += sign * np.outer(c1, _dangle(t))
+        if start:
+            t0 = c0 @ P[nodes[:n], :2]
+            g[nodes[:n], :2] -= sign * np.outer(c0, _dangle(t0))
         return g
 
 
@@ -490,5 +575,5 @@ def _read_points(path: Path) -> np.ndarray:
 
 @fourdp.hookimpl
 def fourdp_register_metrics():
-    return [ChordLength, ChordFixed, BendingAngle, BendingAngleArc, Displacement,
-            MaxDisplacement, ShapeDistance]
+    return [ChordLength, ChordFixed, BendingAngle, TipTangentAngle, BendingAngleArc,
+            Displacement, MaxDisplacement, ShapeDistance]

@@ -256,6 +256,77 @@ def test_bending_angle_explicit_anchor_equals_fixed_part(free, fixed):
     assert a == pytest.approx([top_tip_angle(k) for k in kappas], abs=TOL)
 
 
+# --- tip-tangent angle θ_t -------------------------------------------------------------
+
+def quadratic_end_error(delta: float) -> float:
+    """The angle (rad) by which the end tangent of the parabola through three points of a
+    circle, δ apart in arc angle, misses the circle's tangent there: with the end at
+    angle 0 the derivative (x₀ − 4x₁ + 3x₂)/2h points along
+    atan2(4 cos δ − cos 2δ − 3, 4 sin δ − sin 2δ) ≈ −δ³/4."""
+    return np.arctan2(4 * np.cos(delta) - np.cos(2 * delta) - 3,
+                      4 * np.sin(delta) - np.sin(2 * delta))
+
+
+def test_tip_tangent_angle_of_an_arc_closed_form(fixed):
+    """On a fixed part, the bottom row bent into an arc of curvature κ from x0 = A sweeps
+    θ = κ(L − A): its tangent at the tip turns by θ from +x. The metric takes the tangent
+    of the last quad9 element's quadratic interpolation of the row, which on a circle
+    misses by the closed form above (δ = κΔx); past 90°, 180° and 360° continuously."""
+    thetas = np.linspace(0.0, 2.5 * np.pi, 41)
+    value = make("tip_tangent_angle").evaluate(history(fixed, thetas / (L - A), x0=A), fixed)
+    expected = np.degrees(thetas + quadratic_end_error(thetas / (L - A) * DX))
+    assert value == pytest.approx(expected, abs=TOL)
+    assert value[-1] > 440.0 and np.all(np.diff(value) > 0)
+    # twice the chord angle of the same arc (bending_angle to the bottom tip: θ/2) …
+    chord = make("bending_angle", tip="right_bottom").evaluate(
+        history(fixed, thetas[:20] / (L - A), x0=A), fixed)
+    assert np.abs(value[:20] - 2 * chord).max() < 0.06          # ε: the interpolation
+    # … and the continuum value θ as the mesh is refined (error ≈ δ³/4: 8× per halving)
+    errors = []
+    for nx in (31, 61, 121):
+        mesh = fourdp.strip_mesh(L, [("tpu", T1), ("gel", T2)], nodes=(nx, 5))
+        model = fourdp.Model(mesh)
+        model.fix(np.flatnonzero((mesh.X[:, 1] < 1e-12) & (mesh.X[:, 0] <= A + 1e-12)))
+        P = history(model, np.linspace(0.0, np.pi, 9) / (L - A), x0=A)
+        errors.append(abs(make("tip_tangent_angle").evaluate(P, model)[-1] - 180.0))
+    assert errors[0] < 0.04 and errors[0] / errors[1] > 7.5 and errors[1] / errors[2] > 7.5
+
+
+def test_tip_tangent_angle_free_strip_and_linear_elements(free):
+    """A free strip: measured from the row's tangent at its first node, so both ends'
+    interpolation errors count (θ + 2ε, θ = κL). Linear elements (quad4): the tangent is
+    the last segment's chord, θ − δ/2 from +x on a fixed part."""
+    thetas = np.linspace(0.0, 1.8 * np.pi, 19)
+    value = make("tip_tangent_angle").evaluate(history(free, thetas / L), free)
+    assert value == pytest.approx(
+        np.degrees(thetas + 2 * quadratic_end_error(thetas / L * DX)), abs=TOL)
+    mesh = fourdp.strip_mesh(L, [("tpu", T1), ("gel", T2)], nodes=(31, 5), element="quad4")
+    model = fourdp.Model(mesh)
+    model.fix(np.flatnonzero((mesh.X[:, 1] < 1e-12) & (mesh.X[:, 0] <= A + 1e-12)))
+    kappas = thetas / (L - A)
+    value = make("tip_tangent_angle").evaluate(history(model, kappas, x0=A), model)
+    assert value == pytest.approx(np.degrees(thetas - kappas * DX / 2), abs=TOL)
+
+
+def test_tip_tangent_angle_options_and_gradient(fixed):
+    """``reference = "start"`` on a fixed part measures from the row's first tangent (the
+    part x ≤ A stays straight: the same value); ``row = "top"`` (radius R − H); the closed
+    form gradient equals the differencing fallback."""
+    theta = 0.8 * np.pi
+    P = history(fixed, np.linspace(0.0, theta, 6) / (L - A), x0=A)
+    base = make("tip_tangent_angle").evaluate(P, fixed)
+    assert make("tip_tangent_angle", reference="start").evaluate(P, fixed) == \
+        pytest.approx(base, abs=TOL)
+    R = (L - A) / theta
+    top = make("tip_tangent_angle", row="top").evaluate(P, fixed)[-1]
+    assert top == pytest.approx(np.degrees(theta + quadratic_end_error(DX / R)), abs=TOL)
+    metric = make("tip_tangent_angle")
+    assert metric.gradient(P, fixed) == pytest.approx(
+        fourdp.Metric.gradient(metric, P, fixed), abs=1e-6)
+    with pytest.raises(UserError, match="unknown reference 'tip'; allowed: auto, x, start"):
+        make("tip_tangent_angle", reference="tip")
+
+
 # --- bending angle from a fitted arc ----------------------------------------------------
 
 @pytest.mark.parametrize("theta", [0.2, 1.0, np.pi, 1.9 * np.pi, 2.5 * np.pi])
@@ -395,6 +466,8 @@ INVARIANCE = [
     ("bending_angle_arc", {}, "fixed", True),
     ("bending_angle_arc", {}, "free", True),
     ("bending_angle", {}, "fixed", False),
+    ("tip_tangent_angle", {}, "free", True),
+    ("tip_tangent_angle", {}, "fixed", False),
     ("displacement", {}, "free", False),
     ("max_displacement", {}, "free", False),
     ("shape_distance", {"points": [[10.0, 0.0], [30.0, 0.5], [50.0, -0.5]]}, "free", False),
@@ -441,5 +514,5 @@ def test_all_metrics_registered(metrics):
     """Every metric of SPEC §3 is in the registry with its unit."""
     units = {"chord_length": "mm", "chord_fixed": "mm", "bending_angle": "deg",
              "bending_angle_arc": "deg", "displacement": "mm", "max_displacement": "mm",
-             "shape_distance": "mm"}
+             "shape_distance": "mm", "tip_tangent_angle": "deg"}
     assert {n: metrics.get(n).unit for n in units} == units
