@@ -54,11 +54,16 @@ def compile_times() -> tuple[float, float]:
 
 #: the Fig. 2(b) paths compared in one run, oldest first: each adds one change to the one
 #: before it (SolverOptions fields; the first is the path before issue 14)
+#: and fourdp.fe.integrators flags (the band engine's static condensation)
 PATHS = [
     ("sparse superlu_rcm, predictor start (old)",
-     dict(linear_solver="superlu_rcm", newton_start="predictor")),
-    ("band engine, predictor start", dict(linear_solver="auto", newton_start="predictor")),
-    ("band engine, cubic Newton start", dict(linear_solver="auto", newton_start="cubic")),
+     dict(linear_solver="superlu_rcm", newton_start="predictor"), dict(CONDENSE=False)),
+    ("band engine, predictor start", dict(linear_solver="auto", newton_start="predictor"),
+     dict(CONDENSE=False)),
+    ("band engine, cubic Newton start", dict(linear_solver="auto", newton_start="cubic"),
+     dict(CONDENSE=False)),
+    ("band engine + condensation in the elements",
+     dict(linear_solver="auto", newton_start="cubic"), dict(CONDENSE=True)),
 ]
 
 
@@ -68,25 +73,37 @@ def fig2b_paths(spec, repeats: int = 9) -> None:
     ratio to the old one and to the path before it, and how far its shapes are from the
     old path's (every output frame; the final one)."""
     import dataclasses
-    opts = [dataclasses.replace(spec.options, **kw) for _, kw in PATHS]
-    for o in opts:                                           # warm-up (compiles)
-        spec.model.simulate(spec.times, o)
-    wall = [[] for _ in opts]
-    cpu = [[] for _ in opts]
-    res = [None] * len(opts)
-    for _ in range(repeats):
-        for k, o in enumerate(opts):
-            w0, c0 = time.perf_counter(), time.process_time()
-            res[k] = spec.model.simulate(spec.times, o)
-            cpu[k].append(time.process_time() - c0)
-            wall[k].append(time.perf_counter() - w0)
+
+    from fourdp.fe import integrators
+    opts = [dataclasses.replace(spec.options, **kw) for _, kw, _ in PATHS]
+    saved = {name: getattr(integrators, name) for _, _, flags in PATHS for name in flags}
+
+    def run(k):
+        for name, value in PATHS[k][2].items():
+            setattr(integrators, name, value)
+        return spec.model.simulate(spec.times, opts[k])
+    try:
+        for k in range(len(opts)):                           # warm-up (compiles)
+            run(k)
+        wall = [[] for _ in opts]
+        cpu = [[] for _ in opts]
+        res = [None] * len(opts)
+        for _ in range(repeats):
+            for k in range(len(opts)):
+                w0, c0 = time.perf_counter(), time.process_time()
+                res[k] = run(k)
+                cpu[k].append(time.process_time() - c0)
+                wall[k].append(time.perf_counter() - w0)
+    finally:
+        for name, value in saved.items():
+            setattr(integrators, name, value)
     med = [float(np.median(w)) for w in wall]
     mcpu = [float(np.median(c)) for c in cpu]
     print(f"\nFig. 2(b) forward, implicit (31 × 9 nodes, quad9, 0–20 s), medians of {repeats} "
           "interleaved runs                       goal ≤ 50 ms")
     print(f"  {'path':44s} {'wall ms':>8s} {'CPU ms':>7s} {'×old':>6s} {'×prev':>6s} "
           f"{'steps':>5s} {'rej':>4s} {'Newton':>6s} {'fact':>5s}  shapes vs old: frames / final")
-    for k, (label, _) in enumerate(PATHS):
+    for k, (label, _, _) in enumerate(PATHS):
         st = res[k].stats
         d_all = np.abs(res[k].positions - res[0].positions).max()
         d_fin = np.abs(res[k].final - res[0].final).max()

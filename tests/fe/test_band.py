@@ -146,7 +146,8 @@ def test_envelope_ldlt_reports_a_zero_pivot():
 def test_band_numbering_with_coordinates_narrows_the_envelope():
     """Fig. 2(b), 31 × 9 quad9 with its isostatic support: the column-by-column numbering
     (node coordinates sorted along the length) costs under half of RCM's factorisation,
-    and the integrator chooses it; without coordinates the strategy numbers by RCM."""
+    and the integrator chooses it; without coordinates the strategy numbers by RCM. The
+    band engine factorises the kept (not condensed) unknowns in that order."""
     from fourdp.modelfile import load_model
     spec = load_model(ROOT / "studies" / "fig2b_forward.toml")
     solver = integrators._Implicit(spec.model, spec.options)
@@ -160,7 +161,11 @@ def test_band_numbering_with_coordinates_narrows_the_envelope():
     def cost(order):
         return linsolve.Envelope.of_elements(np.where(ed >= 0, order[np.maximum(ed, 0)], -1),
                                              n).cost()
-    assert solver.envelope.cost() == cost(solver.order) < 0.5 * cost(rcm)
+    assert cost(solver.order) < 0.5 * cost(rcm)
+    # the nodes of one element only are condensed in it: 352 unknowns stay, at under half
+    # the cost of the full system's envelope
+    assert solver.kept.size == 352
+    assert solver.envelope.cost() < 0.5 * cost(solver.order)
     assert np.array_equal(np.sort(solver.order), np.arange(n))
     assert np.array_equal(linsolve.BandLDLT().numbering(ed, n), rcm)
 
@@ -219,3 +224,41 @@ def test_cubic_newton_start_same_steps_fewer_iterations():
     assert np.abs(new.final - old.final).max() < 1e-3 * scale
     with pytest.raises(UserError, match="newton_start"):
         spec.model.simulate(spec.times, dataclasses.replace(spec.options, newton_start="x"))
+
+
+@pytest.mark.parametrize("case", ["quad9", "quad9 force", "quad9 force inertia", "tri3",
+                                  "hex27"])
+def test_condensation_gives_the_uncondensed_result(monkeypatch, case):
+    """Static condensation of the nodes of one element only (a quad9's centre, boundary
+    edge nodes, corners) changes the elimination order, not the Newton iteration: the same
+    steps and iterations, the same shapes to round-off as the band engine without it (and
+    as the sparse path). With a nodal force on a condensed corner node and a clamped end,
+    also with inertia (lumped masses on condensed and kept dofs); in 3D (hex27: centre,
+    face and edge nodes) on the band strategy named explicitly."""
+    opts = fourdp.SolverOptions()
+    times = [0.0, 0.5, 1.0]
+    if case == "hex27":
+        model = _model("hex27", (5, 5, 3), length=6.0, width=2.0)
+        opts = fourdp.SolverOptions(linear_solver="band")
+    else:
+        model = _model(case.split()[0], (9, 5) if case != "tri3" else (11, 5))
+    if case.startswith("quad9 force"):
+        model.fix(np.flatnonzero(model.mesh.X[:, 0] < 1e-9))
+        corner = int(np.argmax(model.mesh.X[:, 0] + model.mesh.X[:, 1]))
+        model.add_nodal_force([corner], [0.0, -0.002])
+    if case.endswith("inertia"):                # masses on condensed and kept dofs
+        for mat in model.materials:
+            mat.density *= 1e6
+        opts = dataclasses.replace(opts, inertia=True)
+    solver = integrators._Implicit(model, opts)
+    assert solver.engine == "band" and solver.kept.size < solver.free.size
+    cond = model.simulate(times, opts)
+    monkeypatch.setattr(integrators, "CONDENSE", False)
+    assert integrators._Implicit(model, opts).kept.size == solver.free.size
+    full = model.simulate(times, opts)
+    sparse = model.simulate(times, dataclasses.replace(opts, linear_solver="superlu"))
+    for key in ("steps", "rejected_error", "rejected_newton", "newton_iterations"):
+        assert cond.stats[key] == full.stats[key] == sparse.stats[key], key
+    assert np.abs(cond.positions - full.positions).max() < 1e-9
+    assert np.abs(cond.positions - sparse.positions).max() < 1e-9
+    assert np.abs(cond.final - model.mesh.X).max() > 1e-3            # it did deform

@@ -45,6 +45,45 @@ from .assembly import Pattern
 BAND_ENGINE = True
 
 
+#: the band engine condenses, inside each element, the free dofs of nodes no other element
+#: has (a quad9's centre, its edge nodes on the boundary): on Fig. 2(b) 352 of the 555
+#: unknowns stay in the envelope, whose LDLᵀ costs 106k multiply-adds instead of 273k
+CONDENSE = True
+
+
+def _band_structure(model, free, order, gmap, condense: bool) -> dict:
+    """The band engine's fixed structure for one model and set of free dofs: which free
+    dofs stay in the envelope (``kept``, at rows ``kept_rows`` — their order in the full
+    numbering), which are condensed in their element, and the envelope of the kept system
+    with each element's entry positions."""
+    conn, dim = model.mesh.conn, model.mesh.dim
+    nel, nen = conn.shape
+    ed = gmap[model.edofs]                         # dof → row of the full numbering
+    nf = free.size
+    condensed = np.zeros(nf, bool)                 # by row of the full numbering
+    if condense:
+        alone = np.bincount(conn.ravel(), minlength=model.mesh.n_nodes) == 1
+        private = alone[np.repeat(conn, dim, axis=1)] & (ed >= 0)
+        condensed[ed[private]] = True
+    rank = np.cumsum(~condensed) - 1               # full row → kept row
+    ed_kept = np.where((ed >= 0) & ~condensed[np.maximum(ed, 0)], rank[np.maximum(ed, 0)], -1)
+    n_kept = int(np.sum(~condensed))
+    envelope = linsolve.Envelope.of_elements(ed_kept, n_kept)
+    kept_k = np.flatnonzero(~condensed[order])     # free index k of the kept dofs
+    cmax = int(private.sum(axis=1).max()) if condense and private.any() else 0
+    cond_local = np.full((nel, cmax), -1, np.int64)
+    cond_dof = np.full((nel, cmax), -1, np.int64)
+    if cmax:
+        edofs = model.edofs
+        for e in np.flatnonzero(private.any(axis=1)):
+            loc = np.flatnonzero(private[e])
+            cond_local[e, :loc.size] = loc
+            cond_dof[e, :loc.size] = edofs[e, loc]
+    return dict(envelope=envelope, index=envelope.element_index(ed_kept),
+                kept=free[kept_k], kept_k=kept_k, kept_rows=rank[order[kept_k]],
+                cond=(cond_local, cond_dof, ed_kept if cmax else np.zeros((0, 0), np.int64)))
+
+
 def band_engine_fits(model, n: int, ncon: int) -> bool:
     """Whether ``auto`` runs this system on the band engine: small (where ``auto``'s sparse
     strategy would be ``superlu_rcm``), no ties (a bordered matrix needs pivoting) and no
@@ -177,13 +216,20 @@ class _Implicit:
         self.gmap = gmap                              # dof → solver row (−1: eliminated)
         self._pattern = None
         if self.engine == "band":                     # the CSC pattern only when asked for
+            band_key += (CONDENSE,)
             if band_key not in model._cache:
-                ed = gmap[model.edofs]
-                env = linsolve.Envelope.of_elements(ed, self.free.size)
-                model._cache[band_key] = (self.order, env, env.element_index(ed))
-            _, self.envelope, self.env_index = model._cache[band_key]
+                model._cache[band_key] = _band_structure(model, self.free, self.order,
+                                                         gmap, CONDENSE)
+            b = model._cache[band_key]
+            self.envelope, self.env_index = b["envelope"], b["index"]
+            self.kept, self.kept_k, self.kept_rows = b["kept"], b["kept_k"], b["kept_rows"]
+            self.cond = b["cond"]                     # (cond_local, cond_dof, local_row)
+            nel, cmax = self.cond[0].shape
+            m_el = model.edofs.shape[1]
+            self.cond_work = (np.zeros(self.ndof), np.zeros((nel, cmax, m_el)),
+                              np.zeros((nel, cmax)), np.zeros((nel, cmax)))
             self.env_data = np.zeros(self.envelope.size)
-            self.env_x = np.zeros(self.free.size)
+            self.env_x = np.zeros(self.kept.size)
             self.residual = np.zeros(self.ndof)
         else:
             self._pattern = Pattern(gmap[model.edofs], self.free.size, self.A)
@@ -199,7 +245,13 @@ class _Implicit:
             if self.engine == "band":
                 if np.any(Mf.row != Mf.col):
                     raise ValueError("the band engine needs a lumped (diagonal) mass")
-                self.mass_env = (self.envelope.ptr[self.order[Mf.row] + 1] - 1, Mf.data.copy())
+                red = np.full(self.free.size, -1)     # free index → row of the kept system
+                red[self.kept_k] = self.kept_rows
+                r = red[Mf.row]
+                self.mass_env = (self.envelope.ptr[r[r >= 0] + 1] - 1, Mf.data[r >= 0].copy())
+                self.mass_cond = np.zeros(self.ndof)  # the condensed dofs' masses
+                cf = self.free[Mf.row[r < 0]]
+                self.mass_cond[cf] = Mf.data[r < 0]
         self.L = model.characteristic_length()
         self.keep_tangent = False      # set by a step observer that needs J (sensitivities)
         self.held = None               # a factorisation kept for the next step (linear.reuse)
@@ -338,10 +390,16 @@ class _Implicit:
         u = hist.get("u_start", hist["u_pred"]).copy()
         u[self.p_dofs] = self.prescribed.rhs(t)
         extra = np.zeros(0)
+        corr, Xc, yc, du_c = self.cond_work
+        cond_local, cond_dof, local_row = self.cond
+        b_ext, cdiag = f_ext, np.zeros(0) if not cond_local.shape[1] else \
+            np.zeros(self.ndof)
         if self.inertia:
             h_u = a1 * hist["u"][0] + a2 * hist["u"][1]
             h_v = a1 * hist["v"][0] + a2 * hist["v"][1]
             mass_pos, mass_val = self.mass_env[0], self.mass_env[1] * a0 * a0
+            if cond_local.shape[1]:
+                cdiag = self.mass_cond * a0 * a0
         g = m.geometry
         conn = m.mesh.conn
         env, data, index = self.envelope, self.env_data, self.env_index
@@ -355,15 +413,19 @@ class _Implicit:
         clock = _time.perf_counter
         for it in range(1, self.opt.max_newton + 1):
             t_asm = clock()
-            kernels.element_pass(U, conn, g.dNdX, g.wdet, st.e4, h_eve, a0, st.lam, st.mu,
-                                 st.tau, st.zz, zz_rate, lam_t, mu_t, f, eve, data, index, 2)
             if self.inertia:
                 extra = self.M @ (a0 * (a0 * u + h_u) + h_v)
+                b_ext = f_ext - extra
+            kernels.element_pass(U, conn, g.dNdX, g.wdet, st.e4, h_eve, a0, st.lam, st.mu,
+                                 st.tau, st.zz, zz_rate, lam_t, mu_t, f, eve, data, index, 2,
+                                 (cond_local, cond_dof, b_ext, cdiag, corr, Xc, yc))
+            if self.inertia:
                 data[mass_pos] += mass_val
             t_sol = clock()
-            status, step = kernels.newton_update(f.reshape(-1), f_ext, extra, self.free,
-                                                 self.order, env.first, env.ptr, data, x, u,
-                                                 R, half_L)
+            status, step = kernels.newton_update(f.reshape(-1), f_ext, extra, self.kept,
+                                                 self.kept_rows, env.first, env.ptr, data, x,
+                                                 u, R, half_L, corr, cond_dof, local_row, Xc,
+                                                 yc, du_c)
             t_end = clock()
             stats["time_assembly_s"] += t_sol - t_asm
             stats["time_linear_solve_s"] += t_end - t_sol

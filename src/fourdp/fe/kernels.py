@@ -334,20 +334,27 @@ def csc_positions(rows, cols, indptr, indices):
 # diagonal pivots (``superlu_rcm``), on a numbering with a narrower envelope.
 
 
+_NO_CONDENSATION = (np.zeros((0, 0), np.int64), np.zeros((0, 0), np.int64), np.zeros(0),
+                    np.zeros(0), np.zeros(0), np.zeros((0, 0, 0)), np.zeros((0, 0)))
+
+
 def element_pass(u, conn, dNdX, wdet, e4, h_eve, a0, lam, mu, tau, zz, zz_rate,
-                 lam_t, mu_t, f, eve, env, env_index, mode):
+                 lam_t, mu_t, f, eve, env, env_index, mode, condensation=None):
     """One serial pass over the elements at displacements u (nn, dim): see
     :func:`_element_pass`, compiled for the dimension and the nodes per element (tuples of
     that length select the specialisation, so every loop bound is a constant: 1.4× faster
-    on quad9 than with the bounds read from the arrays, the same bits)."""
+    on quad9 than with the bounds read from the arrays, the same bits). ``condensation``:
+    the arrays (cond_local, cond_dof, b_ext, cdiag, corr, Xc, yc) of :func:`_element_pass`,
+    or None."""
     _element_pass((0,) * dNdX.shape[3], (0,) * dNdX.shape[2], u, conn, dNdX, wdet, e4,
                   h_eve, a0, lam, mu, tau, zz, zz_rate, lam_t, mu_t, f, eve, env, env_index,
-                  mode)
+                  mode, *(condensation or _NO_CONDENSATION))
 
 
 @njit(cache=True)
 def _element_pass(dim_tag, node_tag, u, conn, dNdX, wdet, e4, h_eve, a0, lam, mu, tau, zz,
-                  zz_rate, lam_t, mu_t, f, eve, env, env_index, mode):
+                  zz_rate, lam_t, mu_t, f, eve, env, env_index, mode, cond_local, cond_dof,
+                  b_ext, cdiag, corr, Xc, yc):
     """One serial pass over the elements at displacements u (nn, dim); ``dim_tag`` and
     ``node_tag`` are tuples of length dim and nodes per element.
 
@@ -363,6 +370,17 @@ def _element_pass(dim_tag, node_tag, u, conn, dNdX, wdet, e4, h_eve, a0, lam, mu
     (i, k), i ≤ k (the others are their transposes), each as Σ_q G_q A_q G_qᵀ: about half
     the multiply-adds of the sums of :func:`_tangent_blocks`, in dot products over the
     points that vectorise (the same matrix to round-off).
+
+    Static condensation (mode 2, when ``cond_local`` has columns): the free dofs of nodes
+    that belong to this element alone — ``cond_local[e]`` their local positions,
+    ``cond_dof[e]`` their dofs, −1 after the last — are eliminated inside the element: with
+    K_CC their block (plus ``cdiag`` on its diagonal: an inertia term), r_C = f − ``b_ext``
+    their residual, X = K_CC⁻¹ K_C· and y = K_CC⁻¹ r_C (Gaussian elimination with partial
+    pivoting), the Schur complement K − K_·C X of the other entries goes into ``env`` and
+    K_·C y into ``corr`` (ndof, zeroed first: the residual of the kept dofs becomes R − corr);
+    X and y are kept in ``Xc`` (nel, c, m) and ``yc`` (nel, c) for the update of the
+    condensed dofs, du_C = −y − X du (:func:`newton_update`). A singular K_CC leaves
+    ``yc[e, 0]`` NaN. ``env_index`` then holds only entries of kept dofs.
     """
     nel, nq = dNdX.shape[0], dNdX.shape[1]
     dim = len(dim_tag)
@@ -377,10 +395,16 @@ def _element_pass(dim_tag, node_tag, u, conn, dNdX, wdet, e4, h_eve, a0, lam, mu
     T = np.empty((nb, nen, nqd))       # T[blk, a, q·dim + L] = (∇N A)_aL at point q
     Gf = np.empty((nen, nqd))          # Gf[c, q·dim + L] = ∂N_c/∂X_L at point q
     K = np.empty((nb, nen, nen))       # K[blk, a, c]: entry (a·dim + i, c·dim + k)
+    m_el = nen * dim
+    cmax = cond_local.shape[1]
+    KC = np.empty((cmax, m_el))        # the condensed rows of the element matrix
+    W = np.empty((cmax, cmax + m_el + 1))   # [K_CC | K_C· | r_C], eliminated in place
     if mode >= 1:
         f[:] = 0.0
     if mode == 2:
         env[:] = 0.0
+        if cmax:
+            corr[:] = 0.0
     for e in range(nel):
         for q in range(nq):
             g = dNdX[e, q]
@@ -474,21 +498,103 @@ def _element_pass(dim_tag, node_tag, u, conn, dNdX, wdet, e4, h_eve, a0, lam, mu
                         for c in range(a if i == k else 0, nen):
                             K[blk, a, c] = _dot(T[blk, a], Gf[c], nqd)
                     blk += 1
+            nc = 0
+            while nc < cmax and cond_local[e, nc] >= 0:
+                nc += 1
+            if nc == 0:
+                for a in range(nen):
+                    for i in range(dim):
+                        idx = env_index[e, a * dim + i]
+                        for c in range(nen):
+                            for k in range(dim):
+                                p = idx[c * dim + k]
+                                if p >= 0:
+                                    env[p] += _block_entry(K, dim, a, i, c, k)
+                continue
+            # the condensed rows K_C· (kept for the Schur complement: K_·C = K_C·ᵀ), then
+            # [K_CC + cdiag | K_C· | r_C] eliminated in place: X = K_CC⁻¹ K_C·, y = K_CC⁻¹ r_C
+            ncol = nc + m_el + 1
+            for j in range(nc):
+                pj = cond_local[e, j]
+                aj, ij = pj // dim, pj % dim
+                for c in range(nen):
+                    for k in range(dim):
+                        KC[j, c * dim + k] = _block_entry(K, dim, aj, ij, c, k)
+            for j in range(nc):
+                dj = cond_dof[e, j]
+                for j2 in range(nc):
+                    W[j, j2] = KC[j, cond_local[e, j2]]
+                W[j, j] += cdiag[dj]
+                for q in range(m_el):
+                    W[j, nc + q] = KC[j, q]
+                W[j, nc + m_el] = f[dj // dim, dj % dim] - b_ext[dj]
+            if not _eliminate(W, nc, ncol):
+                yc[e, 0] = np.nan
+                continue
+            for j in range(nc):
+                for q in range(m_el):
+                    Xc[e, j, q] = W[j, nc + q]
+                yc[e, j] = W[j, nc + m_el]
             for a in range(nen):
                 for i in range(dim):
-                    idx = env_index[e, a * dim + i]
+                    p = a * dim + i
+                    idx = env_index[e, p]
+                    if idx[p] < 0:                  # a condensed or eliminated dof
+                        continue
+                    s = 0.0
+                    for j in range(nc):
+                        s += KC[j, p] * W[j, nc + m_el]
+                    corr[conn[e, a] * dim + i] += s
                     for c in range(nen):
                         for k in range(dim):
-                            p = idx[c * dim + k]
-                            if p >= 0:
-                                if i < k:
-                                    env[p] += K[i * dim - i * (i - 1) // 2 + k - i, a, c]
-                                elif i > k:
-                                    env[p] += K[k * dim - k * (k - 1) // 2 + i - k, c, a]
-                                elif c >= a:
-                                    env[p] += K[i * dim - i * (i - 1) // 2, a, c]
-                                else:
-                                    env[p] += K[i * dim - i * (i - 1) // 2, c, a]
+                            q = c * dim + k
+                            if idx[q] >= 0:
+                                v = _block_entry(K, dim, a, i, c, k)
+                                for j in range(nc):
+                                    v -= KC[j, p] * W[j, nc + q]
+                                env[idx[q]] += v
+
+
+@njit(cache=True, inline="always")
+def _block_entry(K, dim, a, i, c, k):
+    """Entry (a·dim + i, c·dim + k) of an element matrix kept as blocks i ≤ k, the blocks
+    i = k as their upper triangle in (a, c)."""
+    if i < k:
+        return K[i * dim - i * (i - 1) // 2 + k - i, a, c]
+    if i > k:
+        return K[k * dim - k * (k - 1) // 2 + i - k, c, a]
+    if c >= a:
+        return K[i * dim - i * (i - 1) // 2, a, c]
+    return K[i * dim - i * (i - 1) // 2, c, a]
+
+
+@njit(cache=True)
+def _eliminate(W, n, ncol):
+    """Gauss–Jordan elimination with partial pivoting of W[:n, :n] on the columns
+    W[:n, n:ncol] (replaced by the solution); False for a zero pivot."""
+    for k in range(n):
+        piv = k
+        big = abs(W[k, k])
+        for r in range(k + 1, n):
+            if abs(W[r, k]) > big:
+                big = abs(W[r, k])
+                piv = r
+        if big == 0.0 or not np.isfinite(big):
+            return False
+        if piv != k:
+            for c in range(k, ncol):
+                W[k, c], W[piv, c] = W[piv, c], W[k, c]
+        inv = 1.0 / W[k, k]
+        for c in range(k + 1, ncol):
+            W[k, c] *= inv
+        W[k, k] = 1.0
+        for r in range(n):
+            if r != k and W[r, k] != 0.0:
+                fac = W[r, k]
+                for c in range(k + 1, ncol):
+                    W[r, c] -= fac * W[k, c]
+                W[r, k] = 0.0
+    return True
 
 
 @njit(cache=True, fastmath={"reassoc"}, inline="always")
@@ -560,12 +666,18 @@ def envelope_solve(first, ptr, env, x):
 
 
 @njit(cache=True)
-def newton_update(f, f_ext, extra, free, rows, first, ptr, env, x, u, R, max_step):
+def newton_update(f, f_ext, extra, free, rows, first, ptr, env, x, u, R, max_step,
+                  corr, cond_dof, local_row, Xc, yc, du_c):
     """One Newton update of the band engine after :func:`element_pass` filled the internal
     force ``f`` (ndof,) and the tangent's envelope ``env``: the residual R = f − f_ext
     (+ ``extra``, e.g. the inertia force, when it is not empty) into ``R``; the right-hand
     side −R of the free dofs ``free`` at their solver rows ``rows`` into ``x``; the LDLᵀ of
     ``env`` and the solve; the update added to ``u`` at the free dofs.
+
+    With static condensation (``cond_dof`` has columns: see :func:`element_pass`) ``free``
+    and ``rows`` are the kept dofs, their right-hand side is −(R − corr), and the condensed
+    dofs get du_C = −y − X du of their element (``local_row`` (nel, m): the row of each
+    local dof, −1 if not kept; ``du_c`` (nel, c) a buffer).
 
     Returns (status, step): status 0 — updated, ``step`` the largest update component;
     1 — the residual is not finite; 2 — a zero pivot; 3 — the update is not finite or
@@ -576,8 +688,20 @@ def newton_update(f, f_ext, extra, free, rows, first, ptr, env, x, u, R, max_ste
         for d in range(R.size):
             R[d] += extra[d]
     nf = free.size
-    for k in range(nf):
-        x[rows[k]] = -R[free[k]]
+    cmax = cond_dof.shape[1]
+    nel = cond_dof.shape[0]
+    if cmax:
+        for e in range(nel):
+            if not np.isfinite(yc[e, 0]) and cond_dof[e, 0] >= 0:
+                return 2, 0.0                   # a singular condensed block
+            for j in range(cmax):
+                if cond_dof[e, j] >= 0 and not np.isfinite(R[cond_dof[e, j]]):
+                    return 1, 0.0
+        for k in range(nf):
+            x[rows[k]] = corr[free[k]] - R[free[k]]
+    else:
+        for k in range(nf):
+            x[rows[k]] = -R[free[k]]
     for k in range(nf):
         if not np.isfinite(x[k]):
             return 1, 0.0
@@ -591,10 +715,30 @@ def newton_update(f, f_ext, extra, free, rows, first, ptr, env, x, u, R, max_ste
             return 3, 0.0
         if abs(v) > step:
             step = abs(v)
+    m = local_row.shape[1]
+    for e in range(nel if cmax else 0):
+        for j in range(cmax):
+            if cond_dof[e, j] < 0:
+                break
+            v = -yc[e, j]
+            for q in range(m):
+                r = local_row[e, q]
+                if r >= 0:
+                    v -= Xc[e, j, q] * x[r]
+            if not np.isfinite(v):
+                return 3, 0.0
+            if abs(v) > step:
+                step = abs(v)
+            du_c[e, j] = v
     if step > max_step:
         return 3, step
     for k in range(nf):
         u[free[k]] += x[rows[k]]
+    for e in range(nel if cmax else 0):
+        for j in range(cmax):
+            if cond_dof[e, j] < 0:
+                break
+            u[cond_dof[e, j]] += du_c[e, j]
     return 0, step
 
 
