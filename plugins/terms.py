@@ -30,8 +30,8 @@ cylinder) and 2D self-contact.
     normal = [0.0, 1.0]         # pointing into the allowed side
     stiffness = 100.0           # N/mm per node in contact
     # foundation = 50.0         # N/mm³, instead of stiffness (2D): an elastic floor, each
-                                # boundary node k_f × its tributary area (default nodes:
-                                # the part's boundary)
+                                # boundary node k_f × its tributary area ∫N ds × width
+                                # projected on the plane (default nodes: the boundary)
 
     [[terms]]
     kind = "rigid_circle"       # a frictionless rigid disc (2D) / cylinder (3D)
@@ -375,9 +375,10 @@ class RigidPlane(_Obstacle):
 
     ``foundation`` = k_f (N/mm³, 2D) instead of ``stiffness``: an elastic floor (a
     Winkler foundation), each node's penalty k_f × its tributary area on the part's
-    boundary (half of each adjacent boundary segment's length × the model's width), so
-    the floor's pressure is k_f × the penetration whatever the mesh; the nodes default
-    to the boundary's."""
+    boundary projected on the plane (:func:`tributary_areas`: ∫ N_a ds × the model's
+    width over the faces facing the plane — a strip's bottom and top, not its end
+    faces), so a uniform penetration δ of a face is met by the consistent load of the
+    pressure k_f δ whatever the mesh; the nodes default to the boundary's."""
 
     kind = "rigid_plane"
 
@@ -421,7 +422,7 @@ class RigidPlane(_Obstacle):
             if self.dim != 2:
                 raise UserError("rigid_plane: foundation is implemented in 2D only; give "
                                 "stiffness (N/mm per node) in 3D")
-            area = tributary_areas(model.mesh, model.width)
+            area = tributary_areas(model.mesh, model.width, self.normal)
             self.area = area[self.nodes]
             self.k = self.foundation * self.area
 
@@ -429,15 +430,48 @@ class RigidPlane(_Obstacle):
         return plane_gap(x, self.point, self.normal)
 
 
-def tributary_areas(mesh, width: float = 1.0) -> np.ndarray:
-    """Each node's tributary area (mm²) on a 2D part's boundary: half the length of each
-    boundary segment it ends (quadratic edges: two segments through the mid-node) ×
-    ``width``; zero inside. They sum to the perimeter × width."""
-    seg = boundary_segments(mesh)
-    length = np.linalg.norm(mesh.X[seg[:, 1]] - mesh.X[seg[:, 0]], axis=1)
+def tributary_areas(mesh, width: float = 1.0, normal=None) -> np.ndarray:
+    """Each node's share of a 2D part's boundary (mm²): ∫ N_a ds over the boundary edges
+    it lies on, × ``width`` — half the length of a linear edge at each end, and L/6,
+    4L/6, L/6 of a quadratic one (Simpson); zero inside. They sum to the perimeter ×
+    width, and a uniform pressure p on a face is the consistent nodal load p × share.
+    With a unit ``normal``, each edge counts by its (reference) extent across it — its
+    projection on a plane of that normal: a floor's share of the faces that face it
+    (the end faces of a strip lying on the floor count nothing)."""
+    fam = mesh.family
+    if mesh.dim != 2:
+        raise UserError("tributary areas are implemented in 2D only")
+    ref = fam.ref_nodes
+    c = ref.mean(axis=0)
+    rad = np.linalg.norm(ref - c, axis=1)
+    perim = np.flatnonzero(rad > 1e-9 * rad.max())
+    perim = perim[np.argsort(np.arctan2(ref[perim, 1] - c[1], ref[perim, 0] - c[0]))]
+    lo, hi = ref.min(axis=0), ref.max(axis=0)
+    # a vertex of the reference cell: no coordinate strictly inside (quads) / a corner
+    # of the triangle (simplex: every perimeter node of a linear triangle)
+    vertex = np.array([fam.simplex or bool(np.all((np.abs(ref[i] - lo) < 1e-9) |
+                                                   (np.abs(ref[i] - hi) < 1e-9)))
+                       for i in perim])
+    start = int(np.flatnonzero(vertex)[0])
+    perim = np.roll(perim, -start)
+    order = fam.order
+    n_edges = perim.size // order
+    local = np.array([[perim[(k * order + j) % perim.size] for j in range(order + 1)]
+                      for k in range(n_edges)])                       # (edges, order + 1)
+    edges = mesh.conn[:, local].reshape(-1, order + 1)                # every element's
+    key = np.sort(edges[:, [0, -1]], axis=1)
+    _, inverse, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    edges = edges[counts[inverse.ravel()] == 1]                       # on the boundary
+    X = mesh.X
+    d = np.diff(X[edges], axis=1)                                     # (edges, order, 2)
+    if normal is not None:
+        n = np.asarray(normal, float) / np.linalg.norm(normal)
+        d = d - (d @ n)[..., None] * n
+    length = np.sum(np.linalg.norm(d, axis=2), axis=1)
+    share = np.array([0.5, 0.5]) if order == 1 else np.array([1.0, 4.0, 1.0]) / 6.0
     area = np.zeros(mesh.n_nodes)
-    np.add.at(area, seg[:, 0], 0.5 * length * width)
-    np.add.at(area, seg[:, 1], 0.5 * length * width)
+    for j in range(order + 1):
+        np.add.at(area, edges[:, j], share[j] * length * width)
     return area
 
 

@@ -503,23 +503,29 @@ def test_buoyancy_is_the_displaced_fluids_weight_and_cancels_gravity_at_equal_de
 # --- a floor of given foundation modulus -------------------------------------------------
 
 def test_tributary_areas_sum_to_the_faces_and_the_foundation_sinks_by_pressure_over_modulus():
-    """Tributary areas (width 2 mm): the bottom-face nodes' shares sum to L × width, all
-    of them to the perimeter × width. A stiff block pressed on a soft floor of modulus
-    k_f by its weight sinks by p/k_f (p the weight over L × width), up to the end faces'
-    share of the two corner nodes (Δy/2 each: p/k_f · L/(L + Δy)), whatever the node
-    count — a per-node stiffness would sink by the node count's inverse."""
+    """Tributary areas ∫ N_a ds × width (width 2 mm, quad9: Simpson's L/6, 4L/6, L/6 per
+    edge of length L): the bottom-face nodes' shares sum to L × width, all of them to the
+    perimeter × width; projected on a horizontal floor the end faces count nothing. A
+    stiff block pressed on a soft floor of modulus k_f by its weight sinks by p/k_f (p
+    the weight over L × width) whatever the node count — a per-node stiffness would sink
+    by the node count's inverse."""
     from fourdp_plugins.terms import tributary_areas
     L, h, w = 8.0, 1.0, 2.0
-    sinks = []
     for nodes in ((9, 3), (33, 5)):
         mesh = fourdp.strip_mesh(L, [("a", h)], nodes=nodes)
         area = tributary_areas(mesh, w)
         bottom = mesh.node_set("bottom")
+        bottom = bottom[np.argsort(mesh.X[bottom, 0])]
         dx = L / (nodes[0] - 1)
-        interior = bottom[(mesh.X[bottom, 0] > 0) & (mesh.X[bottom, 0] < L)]
-        assert np.allclose(area[interior], dx * w)
-        assert area[interior].sum() + 2 * (dx / 2) * w == pytest.approx(L * w)   # + corners' halves
+        ell = 2 * h / (nodes[1] - 1)                      # a quadratic element's height
+        inner = area[bottom[1:-1]]
+        assert np.allclose(inner[0::2], 4 / 3 * dx * w) and np.allclose(inner[1::2], 2 / 3 * dx * w)
+        assert inner.sum() + 2 * (dx / 3) * w == pytest.approx(L * w)   # + the corners' bottom
+        assert area[bottom[0]] == pytest.approx((dx / 3 + ell / 6) * w)
         assert area.sum() == pytest.approx(2 * (L + h) * w)
+        floor = tributary_areas(mesh, w, [0.0, 1.0])
+        assert floor.sum() == pytest.approx(2 * L * w) and floor[bottom].sum() == pytest.approx(L * w)
+        assert floor[bottom[0]] == pytest.approx(dx / 3 * w)
         model = fourdp.Model(mesh, plane="stress", width=w)
         model.set_subregion("a", fourdp.Material("a", E=1e4, nu=0.3, density=1e-6))
         model.fix(mesh.node_set("left_bottom"), [0])
@@ -528,8 +534,5 @@ def test_tributary_areas_sum_to_the_faces_and_the_foundation_sinks_by_pressure_o
         model.add_term(Plane([0.0, 0.0], [0.0, 1.0], None, foundation=k_f))
         u = model.simulate([0.0, 1.0]).displacements[-1]
         p = 1e-6 * 9810.0 * L * h * w / (L * w)
-        dy = h / (nodes[1] - 1)
-        sink = -u[interior, 1].mean()
-        assert sink == pytest.approx(p / k_f * L / (L + dy), rel=2e-3)
-        sinks.append(sink)
-    assert abs(sinks[1] / (p / k_f) - 1) < 0.04 and abs(sinks[0] / (p / k_f) - 1) < 0.07
+        sink = -u[bottom, 1].mean()
+        assert sink == pytest.approx(p / k_f, rel=2e-3)
