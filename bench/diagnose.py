@@ -52,11 +52,11 @@ def cases(nodes) -> list[ConcealedCase]:
     spec = [
         ("control", ()),
         ("gravity", (("gravity", {"fluid_density": 0.0}),)),
-        # rotational: what the 2 N/mm grip alone gives about the clamped face's centroid
-        # (2 N/mm × mean |r|² = 17.56 mm² on the 61 × 17 truth: the spring bed this case
-        # was first made with); without a load on the part the jaw's rotation does not
-        # show (only the grip's stiffness does)
-        ("clamp_compliance", (("clamp_compliance", {"stiffness": 2.0, "rotational": 35.1}),)),
+        # the spring bed of 2 N/mm this case was first made with: grip and translational
+        # stiffness 2 N/mm, rotational 2 N/mm × mean |r|² (17.56 mm² on the 61 × 17 truth);
+        # without a load on the part only the grip shows (the jaw does not move)
+        ("clamp_compliance", (("clamp_compliance", {"stiffness": 2.0, "rotational": 35.1,
+                                                     "grip": 2.0}),)),
         ("onset_delay", (("onset_delay", {"delay": 0.8}),)),
         ("second_time_constant", (("second_time_constant", {"tau1": 2.0, "tau2": 8.0,
                                                              "weight2": 0.3}),)),

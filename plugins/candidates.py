@@ -11,11 +11,12 @@ candidate                      what it adds (parameters)
                                ``[[loads]] kind = "gravity"`` plus ``[[terms]] kind =
                                "buoyancy"``, each material's net weight (ρ_i − ρ_f) g
 ``clamp_compliance``           every ``fix`` constraint becomes a compliant clamp
-                               (``[[terms]] kind = "rigid_jaw"``): a grip of total
-                               translational stiffness k_t (``stiffness``, N/mm, shared
-                               equally by the nodes) whose rotation about the clamped
-                               face's centroid is resisted by k_θ (``rotational``,
-                               N·mm/rad; k_θ = k_t · mean |r|² is a bed of springs)
+                               (``[[terms]] kind = "rigid_jaw"``): a rigid jaw of
+                               translational stiffness k_t (``stiffness``, N/mm) and
+                               rotational stiffness k_θ about the clamped face's centroid
+                               (``rotational``, N·mm/rad), holding the face in a grip
+                               (``grip``, N/mm, shared equally by the nodes); the old bed
+                               of springs K: k_t = grip = K, k_θ = K·mean |r|²
 ``onset_delay``                the stimulus starts late: material ``delay`` (s)
 ``second_time_constant``       hydrogel swelling in two stages, both time constants and
                                the weight free: ``tau1``, ``tau2`` (s), ``weight2``
@@ -147,15 +148,32 @@ class Gravity(Candidate):
 
 
 class ClampCompliance(Candidate):
+    """A compliant clamp: a rigid jaw on a compliant mount, holding the part's face in a
+    compliant grip (``[[terms]] kind = "rigid_jaw"``). The jaw's translational
+    (``stiffness``, N/mm) and rotational (``rotational``, N·mm/rad, about the clamped
+    face's centroid) resistance to the rigid motion of the held face, and the grip's
+    (``grip``, N/mm, shared equally by the held nodes) to the face deforming and sliding
+    in it; all infinite for the nominal rigid clamp. The old spring bed of K is
+    stiffness = grip = K, rotational = K · mean |r|²; a rigid jaw on a soft mount is a
+    stiff grip. The jaw feels only the net force and moment the part
+    puts on it: without a load (swelling alone) only the grip shows, under a load
+    (self-weight, contact) all three."""
+
     name = "clamp_compliance"
     title = "compliance of the clamp (support)"
-    explanation = ("The clamp is not rigid: the held face sits in a compliant grip that "
-                   "lets it slide and deform, and the jaw translates and turns about the "
-                   "face under the load the part puts on it, so the error grows toward "
-                   "the tip.")
+    explanation = ("The clamp is not rigid: the jaw translates and turns about the held "
+                   "face under the load the part puts on it, and the face can deform and "
+                   "slide in a compliant grip, so the error grows toward the tip.")
     measurement = ("Track markers on the clamp itself or right at the clamped end: a "
                    "compliant support moves there, a rigid one does not.")
 
+    #: the translational range in units of E_max · width (N/mm): a soft mount (a foam or
+    #: silicone pad under a strip of a fraction of a gram) to rigid
+    STIFFNESS = (1e-4, 1e3)
+    #: the grip's range, same units: up to 10⁴ (10³ per node of a ten-node face, well
+    #: above an element's own stiffness: effectively rigid); it starts stiff (10³: a jaw
+    #: that holds the face as it is), the fit's global phase tries soft ones
+    GRIP = (1e-4, 1e4)
     #: the rotational range in units of E_max · width · h³ (N·mm/rad), h the part's
     #: thickness: from a near-hinge (a strip's own EI/L is ≈ 3e-3 of it) to rigid
     ROTATIONAL = (1e-5, 1e2)
@@ -185,13 +203,19 @@ class ClampCompliance(Candidate):
         s = max(m.E for m in model.materials) * model.width * h ** 3
         lo, hi = self.ROTATIONAL[0] * s, self.ROTATIONAL[1] * s
         start = min(max(0.1 * k * self._arm2(ctx), lo * 10), hi / 10)
-        return [Parameter("stiffness", "N/mm", 1e-3 * k, 1e3 * k, 0.1 * k, log=True,
-                          nominal=None,
-                          description="total translational stiffness of the clamp's grip, "
-                                      "shared equally by its nodes (rigid: infinite)"),
+        return [Parameter("stiffness", "N/mm", self.STIFFNESS[0] * k, self.STIFFNESS[1] * k,
+                          0.1 * k, log=True, nominal=None,
+                          description="translational stiffness of the jaw: the net force "
+                                      "on the held face per mm of its rigid translation "
+                                      "(rigid: infinite)"),
                 Parameter("rotational", "N·mm/rad", lo, hi, start, log=True, nominal=None,
                           description="rotational stiffness of the jaw about the clamped "
-                                      "face's centroid (rigid: infinite)")]
+                                      "face's centroid (rigid: infinite)"),
+                Parameter("grip", "N/mm", self.GRIP[0] * k, self.GRIP[1] * k, 1e3 * k,
+                          log=True, nominal=None,
+                          description="stiffness of the grip on the held face against "
+                                      "its deforming and sliding in it, total, shared "
+                                      "equally by its nodes (rigid: infinite)")]
 
     def apply(self, data, values, ctx):
         dim = ctx.model.mesh.dim
@@ -204,15 +228,16 @@ class ClampCompliance(Candidate):
             axes = c.get("axes", ["x", "y", "z"][:dim])
             axes = [axes] if isinstance(axes, str) else axes
             if set(axes) >= set("xyz"[:dim]) and values.get("rotational") is not None:
-                # the jaw: its grip (springs k_t / n on its n nodes, so the face can slide
-                # and deform in it) and its rigid motion on k_t and k_θ
+                # the jaw: its rigid motion on k_t and k_θ, the face in its grip (springs
+                # grip / n on its n nodes against the face's deviation from that motion);
+                # without a grip value, the grip is the translational stiffness (a bed)
                 terms.append({"kind": "rigid_jaw", "nodes": copy.deepcopy(c["nodes"]),
                               "stiffness": values["stiffness"],
                               "rotational": float(values["rotational"]),
-                              "grip": values["stiffness"]})
+                              "grip": float(values.get("grip", values["stiffness"]))})
             else:
-                # the grip alone — without a rotational value, the jaw turns on the grip's
-                # own k_t · mean |r|² (a bed of springs), written as one; and a clamp
+                # without a rotational value, the clamp as a bed of springs (the jaw
+                # turns on the grip's own k_t · mean |r|²), written as one; and a clamp
                 # along some axes only (a roller): a bed of springs on those axes
                 group = groups.get(f"constraints[{i}]")
                 n_nodes = max(1, np.unique(group.dofs // dim).size) if group is not None else 1
@@ -225,13 +250,16 @@ class ClampCompliance(Candidate):
 
     def note(self, ctx):
         return ("the jaw feels only the net force and moment the part puts on it: without "
-                "a load on the part (swelling alone) it does not move and only the grip's "
-                "stiffness shows; the rotational stiffness needs a load (self-weight, "
-                "contact)")
+                "a load on the part (swelling alone) it does not move and only the grip "
+                "shows; its translational and rotational stiffness need a load "
+                "(self-weight, contact)")
 
     def describe(self, values):
-        return (f"a clamp of translational stiffness {values['stiffness']:.4g} N/mm and "
+        text = (f"a clamp of translational stiffness {values['stiffness']:.4g} N/mm and "
                 f"rotational stiffness {values['rotational']:.4g} N·mm/rad")
+        if "grip" in values:
+            text += f", holding the face in a grip of {values['grip']:.4g} N/mm"
+        return text
 
 
 class OnsetDelay(Candidate):

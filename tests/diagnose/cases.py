@@ -25,18 +25,21 @@ RECORDINGS = ROOT / "tests" / "data" / "recordings"
 NOISE = 0.03                                   # mm, σ of the tracker per coordinate
 FRAMES = (0.0, 1.0, 2.0, 3.0, 4.0, 6.0, 9.0, 14.0, 20.0)   # s
 
-# the clamps' rotational stiffness: what their grip alone gives about the clamped face's
-# centroid, K · mean |r|² (18 mm² on the 30 mm strip's 12 mm clamp, 40.5 mm² on the
-# 45 mm strip's 18 mm one, 11 × 5 nodes) — a bed of springs, exactly the spring-bed
-# candidate these proofs were first made with
+# the clamps: a bed of springs of K, exactly the spring-bed candidate these proofs were
+# first made with — a grip of K, the jaw's translational stiffness K and its rotational
+# stiffness K · mean |r|² about the clamped face's centroid (18 mm² on the 30 mm strip's
+# 12 mm clamp, 40.5 mm² on the 45 mm strip's 18 mm one, 11 × 5 nodes). Without a load on
+# the part only the grip shows.
 CASES = {c.name: c for c in (
-    ConcealedCase("compliance", (("clamp_compliance", {"stiffness": 1.0, "rotational": 18.0}),)),
+    ConcealedCase("compliance", (("clamp_compliance", {"stiffness": 1.0, "rotational": 18.0,
+                                                        "grip": 1.0}),)),
     ConcealedCase("delay", (("onset_delay", {"delay": 0.8}),)),
     ConcealedCase("control"),
     ConcealedCase("fine_mesh", nodes=(61, 25)),
     ConcealedCase("gravity_compliance", (("gravity", {"fluid_density": 0.0}),
                                          ("clamp_compliance", {"stiffness": 3.0,
-                                                               "rotational": 121.5})),
+                                                               "rotational": 121.5,
+                                                               "grip": 3.0})),
                   length=45.0),
     ConcealedCase("final_shape", (("swelling_scale", {"scale": 1.1}),), frames=(20.0,),
                   markers=2, start=0.9, faces="top"),

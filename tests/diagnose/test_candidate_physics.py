@@ -343,9 +343,9 @@ def test_two_mode_kinetics_with_both_time_constants_free():
 
 def test_floor_stiffness_is_a_foundation_modulus_over_tributary_areas():
     """The floor candidate writes a foundation modulus (N/mm³); the plane term gives each
-    boundary node k_f × its tributary area, the bottom face's shares summing to L ×
-    width (30 mm² here), so the floor's pressure per mm of penetration is k_f on any
-    mesh."""
+    boundary node k_f × its tributary area (∫ N_a ds × width: quad9 bottom nodes 2/3 and
+    4/3 of the node spacing, alternately), the bottom face's shares summing to L × width
+    (30 mm² here), so the floor's pressure per mm of penetration is k_f on any mesh."""
     data = read_model_data(MODEL)
     for nodes in ([11, 5], [21, 9]):
         data["mesh"]["nodes"] = nodes
@@ -361,7 +361,8 @@ def test_floor_stiffness_is_a_foundation_modulus_over_tributary_areas():
         bottom = np.abs(X[:, 1]) < 1e-9
         dx = 30.0 / (nodes[0] - 1)
         ends = (X[:, 0] < 1e-9) | (X[:, 0] > 30.0 - 1e-9)
-        share = term.area[bottom & ~ends].sum() + 2 * dx / 2
+        share = term.area[bottom & ~ends].sum() + 2 * dx / 3
         assert share == pytest.approx(30.0)
-        assert np.allclose(term.k[bottom & ~ends], 0.5 * dx)
+        inner = bottom & ~ends
+        assert np.allclose(sorted(set(np.round(term.k[inner] / (0.5 * dx), 9))), [2 / 3, 4 / 3])
         assert term.point[1] == -2.0

@@ -62,7 +62,7 @@ def test_each_candidate_is_nominal_at_its_nominal_value_and_acts_otherwise(setup
         assert p.lower <= p.start <= p.upper
     nominal = rec.positions[0]
     limit = {"rigid_plane": {"offset": "upper"},                 # far below: no contact
-             "clamp_compliance": {"stiffness": "upper", "rotational": "upper"},
+             "clamp_compliance": {"stiffness": "upper", "rotational": "upper", "grip": "upper"},
              "diffusion_limited_swelling": {"diffusivity": "upper"}}.get(name, {})
     at_nominal = {p.name: p.upper if limit.get(p.name) == "upper" else
                   (p.nominal if p.nominal is not None else p.start) for p in params}
@@ -78,6 +78,10 @@ def test_each_candidate_is_nominal_at_its_nominal_value_and_acts_otherwise(setup
     start = {p.name: p.start for p in params}
     if name == "rigid_plane":
         start["offset"] = 1.0                                  # the strip bends down onto it
+    if name == "clamp_compliance":
+        # the start is a stiff grip on a compliant jaw, which needs a load to show (this
+        # model has none): a soft grip acts on its own
+        start["grip"] = start["stiffness"]
     moved = sim.run(cand.apply(copy.deepcopy(ctx.data), start, ctx)).markers
     assert np.max(np.abs(moved - nominal)) > 0.01
 

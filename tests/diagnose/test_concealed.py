@@ -79,8 +79,10 @@ def test_compliant_clamp_is_located_named_fitted_and_explains(run):
     assert top.name == "clamp_compliance" and d.best is top
     assert top.fit.heldout["passes"] and top.explains
     assert top.delta_bic > EVIDENCE and top.fit.bic < d.ranking[1].fit.bic - EVIDENCE
-    k, dk = top.fit.values["stiffness"], top.fit.errors["stiffness"]
-    assert abs(k - truth["clamp_compliance.stiffness"]) < 0.05 and abs(k - 1.0) < 3 * dk + 1e-3
+    # K: the bed's stiffness, the clamp's grip (without a load on the part the jaw's
+    # translational and rotational stiffness do not show)
+    k, dk = top.fit.values["grip"], top.fit.errors["grip"]
+    assert abs(k - truth["clamp_compliance.grip"]) < 0.05 and abs(k - 1.0) < 3 * dk + 1e-3
     assert d.rms_before > 10 * NOISE
     assert d.rms_after < 1.5 * d.noise.sigma and abs(d.noise.sigma / NOISE - 1) < 0.2
     assert d.verdict.kind == "physics" and d.verdict.distinguishable
@@ -144,7 +146,9 @@ def test_two_effects_at_once_need_the_combination(run):
     v = d.best.fit.values
     assert truth["gravity.fluid_density"] == 0.0
     assert v["gravity.fluid_density"] < 0.1 * 1.1e-9
-    assert abs(v["clamp_compliance.stiffness"] / truth["clamp_compliance.stiffness"] - 1) < 0.1
+    # the clamp's K: the bed's stiffness, its grip (the 2 mN weight moves a 3 N/mm jaw by
+    # 0.7 µm: its translational stiffness does not show)
+    assert abs(v["clamp_compliance.grip"] / truth["clamp_compliance.grip"] - 1) < 0.1
     assert d.best.explains and d.rms_after < 1.5 * d.noise.sigma
     windows = {g.name.split(" (")[0]: g for g in d.location.windows}
     assert windows["before the stimulus"].significant          # the strip sags before
