@@ -228,6 +228,38 @@ def truth_table(cases, sizes: dict, info: dict) -> str:
     return "\n".join(out)
 
 
+def convergence(nominal: Path, refine: int, frames, cache) -> str:
+    """The control truth against the nominal 2D quad9 model itself (the diagnosis's code
+    path) on its own mesh and refined 2× and 4×: how far the truth is from the converged
+    model, and how far the nominal mesh is (largest and RMS marker distance)."""
+    import fourdp
+    from fourdp.diagnose.markers import map_markers
+    from fourdp.modelfile import build_model, read_model_data
+    ctrl = it.TruthCase("control", 0, {}, 0.04)
+    truth = it.clean_truth(ctrl, nominal, refine=refine, frames=frames, cache_dir=cache)
+    nom = it.Nominal.read(nominal)
+    out = ["", f"control truth (hex27, refine {refine}) against the 2D nominal quad9 model:"]
+    runs = {}
+    for k in (1, 2, 4):
+        nodes = (k * (nom.nodes[0] - 1) + 1, k * (nom.nodes[1] - 1) + 1)
+        data = read_model_data(nominal)
+        data["mesh"]["nodes"] = list(nodes)
+        spec = build_model(data, nominal)
+        span = float(frames[-1] - frames[0])
+        t0 = time.perf_counter()
+        res = spec.model.simulate(np.concatenate([[-1e-3 * span], frames]),
+                                  fourdp.SolverOptions(rtol=it.TRUTH_RTOL))
+        wall = time.perf_counter() - t0
+        pos = map_markers(spec.model.mesh, truth["reference"]).positions(res.positions[1:])
+        runs[k] = pos
+        d = np.linalg.norm(pos - truth["positions"], axis=-1)
+        out.append(f"  {nodes[0]:4d} × {nodes[1]:<3d} max {d.max():.4f} mm, RMS "
+                   f"{np.sqrt(np.mean(d ** 2)):.4f} mm from the truth ({wall:.1f} s)")
+    d = np.linalg.norm(runs[4] - runs[2], axis=-1)
+    out.append(f"  2D 2× → 4×: max {d.max():.4f} mm, RMS {np.sqrt(np.mean(d ** 2)):.4f} mm")
+    return "\n".join(out)
+
+
 def _select(names: str | None) -> list:
     cases = list(it.CASES)
     if not names:
@@ -262,6 +294,8 @@ def main(argv=None) -> int:
     ap.add_argument("--refine", type=int, default=3, help="truth mesh refinement (default 3)")
     ap.add_argument("--truths-only", action="store_true",
                     help="make (or load) the truths, print their effect sizes, stop")
+    ap.add_argument("--convergence", action="store_true",
+                    help="also compare the control truth with the 2D nominal refined 1×, 2×, 4×")
     ap.add_argument("--cache", type=Path, default=it.CACHE,
                     help=f"truth cache (default {it.CACHE.relative_to(it.ROOT)})")
     args = ap.parse_args(argv)
@@ -277,8 +311,10 @@ def main(argv=None) -> int:
 
     # phase 1: the truths (and the baselines the effect sizes are measured from)
     base = {it.baseline_case(c).weight: it.baseline_case(c) for c in todo}
-    t_tasks = [(c, nominal, args.refine, frames, args.cache)
-               for c in todo + list(base.values())]
+    unique = {}
+    for c in todo + list(base.values()):       # one truth per physics (seeds share it)
+        unique.setdefault((c.effect, json.dumps(c.params, sort_keys=True), c.weight), c)
+    t_tasks = [(c, nominal, args.refine, frames, args.cache) for c in unique.values()]
     t0 = time.perf_counter()
     truths = {}
     for res in _map(make_truth, t_tasks, args.jobs):
@@ -291,6 +327,8 @@ def main(argv=None) -> int:
     truth_info = {c.name: it.clean_truth(c, nominal, refine=args.refine, frames=frames,
                                          cache_dir=args.cache)["info"] for c in todo}
     print(truth_table(todo, sizes, truth_info), flush=True)
+    if args.convergence:
+        print(convergence(nominal, args.refine, frames, args.cache), flush=True)
     if args.truths_only:
         return 0
 

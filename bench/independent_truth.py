@@ -27,9 +27,13 @@ inverse crime). Here every truth is made along another code path:
   ``two_mode``         two-mode kinetics, both time constants away from nominal, as a table;
   ``buoyant_gravity``  g = 9810 mm/s² along −y on the net density ρ_i − ρ_f of a part
                        immersed in a fluid of density ``fluid_density``;
-  ``compliant_floor``  a floor ``offset`` mm below the bottom face, an elastic foundation of
-                       modulus ``stiffness`` (N/mm³): penalty contact with per-node stiffness
-                       k_f × the node's tributary area of the bottom face;
+  ``compliant_floor``  a floor ``offset`` mm below the bottom face with its own stiffness: a
+                       Winkler foundation of modulus ``stiffness`` (N/mm³, pressure per mm of
+                       penetration) under the part's lower boundary (bottom and end faces),
+                       its energy ½ k_f ∫ δ(x)² dx over the floor integrated exactly on the
+                       boundary's segments (:class:`WinklerFloor`): a curling strip meets the
+                       floor with its tip corner, and a node-by-node penalty would make the
+                       penetration of that corner depend on the nodes' spacing;
   ``jaw_gravity``      the jaw and buoyant gravity together (nominal without weight);
 
 * parameters drawn at random within physical ranges from a seeded RNG (:func:`draw_case`),
@@ -74,7 +78,8 @@ STUDY = ROOT / "studies" / "diagnose_independent"
 MODEL = STUDY / "model.toml"                       # 31 × 9 quad9
 QUICK_MODEL = STUDY / "quick.toml"                 # 11 × 5, the tests' and --quick
 CACHE = ROOT / "runs" / "independent"
-VERSION = 1                                        # bump to invalidate cached truths
+VERSION = 1                                        # of the draws and of every cached truth
+IMPLEMENTATION = {"compliant_floor": 2}            # per effect: bump to remake its truths
 
 G = 9810.0                     # mm/s²
 NOISE_RANGE = (0.03, 0.05)     # mm, σ of the tracker per coordinate, drawn per case
@@ -424,6 +429,10 @@ def _material(plugins, name: str, table: dict, *, density: float | None = None,
     """A fresh material from a nominal material table: elastomer or hydrogel (u∞ along
     x and y, u_z = 0), optionally with a strain table, another density or modulus."""
     kind = table["model"]
+    extra = set(table) - {"model", "E", "nu", "viscosity", "density", "swelling", "u_inf", "tau"}
+    if extra:
+        raise ValueError(f"material {name!r}: field(s) {', '.join(sorted(extra))} are not "
+                         "translated to the truth")
     common = dict(E=float(table["E"]) if E is None else E, nu=float(table["nu"]),
                   viscosity=float(table.get("viscosity", 0.0)),
                   density=float(table.get("density", 1e-9)) if density is None else density)
@@ -451,6 +460,98 @@ def _grouped_terms(nodes: np.ndarray, weights: np.ndarray, make) -> list:
         sel = keys == key
         out.append(make(nodes[sel], float(weights[sel][0])))
     return out
+
+
+class WinklerFloor(fourdp.Term):
+    """A frictionless elastic foundation: the floor y = −``offset`` pushes up on the part
+    with pressure k_f·δ (δ the depth below it), over the floor area the part presses on.
+
+    Energy ½ k_f Σ_k w_k ∫ δ_k(x)² dx: for each line of boundary nodes ``chains[k]``
+    (the bottom face then the end face, at one z of the slab, tributary width ``w_k``) the
+    boundary is the polyline through its nodes and the integral over the floor is exact on
+    each segment (both ends below: ℓ (δ_a² + δ_a δ_b + δ_b²)/3; one end below: the part
+    below, ℓ δ_a³ / (3 (δ_a − δ_b)); ℓ the segment's length along x). Its gradient is the
+    nodal force (pressure normal to the boundary, so a wedge pressed in is pushed back and
+    out); the tangent is a central difference of the gradient on each active segment.
+    """
+
+    kind = "winkler_floor"
+    supports = False
+
+    def __init__(self, offset: float, modulus: float, chains, widths):
+        self.offset = float(offset)
+        self.modulus = float(modulus)
+        self.chains = [np.asarray(c, np.int64) for c in chains]
+        self.widths = np.asarray(widths, float)
+
+    def setup(self, model):
+        super().setup(model)
+        a = np.concatenate([c[:-1] for c in self.chains])
+        b = np.concatenate([c[1:] for c in self.chains])
+        w = np.concatenate([np.full(c.size - 1, wk) for c, wk in zip(self.chains, self.widths)])
+        self.a, self.b, self.w = a, b, w
+
+    def _grad(self, xa, ya, xb, yb, w):
+        """Segment energies and their gradients wrt (xa, ya, xb, yb), vectorised."""
+        da, db = -(ya + self.offset), -(yb + self.offset)
+        dx = xb - xa
+        ell = np.abs(dx)
+        sgn = np.sign(dx)
+        both = (da >= 0) & (db >= 0)
+        only_a = (da > 0) & (db < 0)
+        only_b = (db > 0) & (da < 0)
+        I = np.zeros_like(da)
+        Ia = np.zeros_like(da)
+        Ib = np.zeros_like(da)
+        I[both] = (da[both] ** 2 + da[both] * db[both] + db[both] ** 2) / 3.0
+        Ia[both] = (2 * da[both] + db[both]) / 3.0
+        Ib[both] = (da[both] + 2 * db[both]) / 3.0
+        for m, p, q, Ip, Iq in ((only_a, da, db, Ia, Ib), (only_b, db, da, Ib, Ia)):
+            pm, qm = p[m], q[m]
+            den = pm - qm
+            I[m] = pm ** 3 / (3.0 * den)
+            Ip[m] = pm ** 2 * (2 * pm - 3 * qm) / (3.0 * den ** 2)
+            Iq[m] = pm ** 3 / (3.0 * den ** 2)
+        c = 0.5 * self.modulus * w
+        E = c * ell * I
+        g = np.stack([-c * sgn * I, -c * ell * Ia, c * sgn * I, -c * ell * Ib], axis=1)
+        return E, g
+
+    def _coords(self, u):
+        P = self.X + u.reshape(-1, self.dim)
+        return P[self.a, 0], P[self.a, 1], P[self.b, 0], P[self.b, 1]
+
+    def energy(self, u, t):
+        return float(self._grad(*self._coords(u), self.w)[0].sum())
+
+    def evaluate(self, u, t):
+        xa, ya, xb, yb = self._coords(u)
+        R = np.zeros_like(u)
+        active = np.flatnonzero(np.minimum(ya, yb) < -self.offset)     # a segment end below
+        if active.size == 0:
+            z = np.zeros(0, np.int64)
+            return R, z, z, np.zeros(0)
+        q = np.stack([xa[active], ya[active], xb[active], yb[active]], axis=1)
+        w = self.w[active]
+        _, g = self._grad(*q.T, w)
+        dofs = np.stack([self.a[active] * self.dim, self.a[active] * self.dim + 1,
+                         self.b[active] * self.dim, self.b[active] * self.dim + 1], axis=1)
+        np.add.at(R, dofs.ravel(), g.ravel())
+        h = 1e-7 * max(1.0, float(np.abs(q).max()))
+        H = np.empty((active.size, 4, 4))
+        for j in range(4):
+            qp, qm = q.copy(), q.copy()
+            qp[:, j] += h
+            qm[:, j] -= h
+            H[:, :, j] = (self._grad(*qp.T, w)[1] - self._grad(*qm.T, w)[1]) / (2 * h)
+        H = 0.5 * (H + H.transpose(0, 2, 1))
+        rows = np.repeat(dofs, 4, axis=1).ravel()
+        cols = np.tile(dofs, (1, 4)).ravel()
+        return R, rows, cols, H.reshape(active.size, 16).ravel()
+
+    def force(self, u) -> np.ndarray:
+        """The floor's total force on the part (N), (dim,)."""
+        return -self.evaluate(u, 0.0)[0].reshape(-1, self.dim).sum(axis=0)
 
 
 @dataclass
@@ -568,17 +669,19 @@ def build_truth(case: TruthCase, nominal: Nominal, refine: int = 3, plugins=None
                        "bed_modulus_N_per_mm3": c_bed, "axial_N_per_mm": c_bed * float(
                            area[outer].sum())}
     if case.effect == "compliant_floor":
-        Plane = plugins.terms.get("rigid_plane")
-        wx = simpson_weights(x_axis)
-        bottom = np.flatnonzero(np.abs(X[:, 1]) < tol)
-        xi = np.searchsorted(x_axis, X[bottom, 0] - tol)
-        zi = np.searchsorted(z_axis, X[bottom, 2] - tol)
-        area = wx[xi] * wz[zi]
-        point = [0.0, -p["offset"], 0.0]
-        for term in _grouped_terms(bottom, area, lambda nodes, a: Plane(
-                point, [0.0, 1.0, 0.0], p["stiffness"] * a, nodes)):
-            model.add_term(term)
-        info["floor_area_mm2"] = float(area.sum())
+        # the lower boundary at each z: the bottom face from the clamp to the tip, then up
+        # the end face; each z line stands for its tributary width of the slab
+        chains = []
+        for zk in z_axis:
+            line = np.abs(X[:, 2] - zk) < tol
+            bottom = np.flatnonzero(line & (np.abs(X[:, 1]) < tol))
+            bottom = bottom[np.argsort(X[bottom, 0])]
+            end = np.flatnonzero(line & (np.abs(X[:, 0] - L) < tol) & (X[:, 1] > tol))
+            end = end[np.argsort(X[end, 1])]
+            chains.append(np.concatenate([bottom, end]))
+        floor = WinklerFloor(p["offset"], p["stiffness"], chains, wz)
+        model.add_term(floor)
+        info["floor_width_mm"] = float(wz.sum())
     if gravity:
         model.add_gravity([0.0, -G, 0.0])
 
@@ -617,20 +720,24 @@ def simulate_truth(case: TruthCase, nominal: Nominal, refine: int = 3, plugins=N
         raise RuntimeError(f"truth {case.name}: an element inverts (det F = "
                            f"{info['min_detF']:.3g}): refine less or soften the effect")
     if case.effect == "compliant_floor":
-        Xs = model.mesh.X
-        y = result.positions[1:, :, 1]
-        below = y < -case.params["offset"]
-        touched = below.any(axis=1)
-        bottom = np.abs(Xs[:, 1]) < 1e-9
+        floor = next(t for t in model.terms if isinstance(t, WinklerFloor))
+        depth = -(result.positions[1:, :, 1] + floor.offset)          # > 0: below the floor
+        touched = (depth > 0).any(axis=1)
         if not touched.any():
-            raise RuntimeError(f"truth {case.name}: the floor {case.params['offset']:.3g} mm "
-                               "below is never touched")
-        if np.any(below[:, ~bottom]):
-            raise RuntimeError(f"truth {case.name}: nodes off the bottom face pass the floor")
+            raise RuntimeError(f"truth {case.name}: the floor {floor.offset:.3g} mm below is "
+                               "never touched")
+        boundary = np.zeros(model.mesh.n_nodes, bool)
+        for c in floor.chains:
+            boundary[c] = True
+        if np.any(depth[:, ~boundary] > 0):
+            raise RuntimeError(f"truth {case.name}: nodes off the bottom and end faces pass "
+                               "the floor")
         first = int(np.argmax(touched))
+        U_end = (result.positions[-1] - model.mesh.X).ravel()
         info.update(first_contact_s=float(truth.run_times[1:][first]),
-                    max_penetration_mm=float(-(y + case.params["offset"]).min()),
-                    contact_nodes_final=int(below[-1].sum()))
+                    max_penetration_mm=float(depth.max()),
+                    contact_nodes_final=int((depth[-1] > 0).sum()),
+                    floor_force_final_N=floor.force(U_end).tolist())
     return {"positions": pos[..., :2], "info": info}
 
 
@@ -641,6 +748,8 @@ def _physics_key(case: TruthCase, nominal: Nominal, refine: int, frames: np.ndar
                "nominal": nominal.digest, "refine": refine, "frames": frames.tolist(),
                "version": VERSION, "rtol": TRUTH_RTOL, "markers": [MARKERS, MARKER_START],
                "jaw": [JAW_LENGTH, JAW_MODULUS], "table": TABLE_SAMPLES}
+    if case.effect in IMPLEMENTATION:
+        payload["implementation"] = IMPLEMENTATION[case.effect]
     return hashlib.sha1(json.dumps(payload, sort_keys=True).encode()).hexdigest()[:12]
 
 

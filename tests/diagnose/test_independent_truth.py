@@ -140,18 +140,51 @@ def test_jaw_turns_by_moment_over_rotational_stiffness(quick):
     assert abs(theta) < 0.05
 
 
-def test_floor_foundation_areas_cover_the_bottom_face(quick):
-    case = it.TruthCase("compliant_floor", 0, {"offset": 5.0, "stiffness": 0.01}, 0.04)
+def _floor(quick, k_f, refine):
+    case = it.TruthCase("compliant_floor", 0, {"offset": 5.0, "stiffness": k_f}, 0.04)
+    truth = it.build_truth(case, quick, refine, None, FRAMES)
+    floor = next(t for t in truth.model.terms if isinstance(t, it.WinklerFloor))
+    return truth.model.mesh.X, floor
+
+
+def test_floor_foundation_carries_the_pressure_over_the_floor_area(quick):
+    """Pressed in flat by δ₀ the whole bottom face (L × W) pushes back with k_f δ₀ L W,
+    however fine the mesh; the force is the energy's gradient."""
+    k_f, d0 = 0.02, 0.1
     for refine in (1, 3):
-        truth = it.build_truth(case, quick, refine, None, FRAMES)
-        area = quick.length * quick.width
-        assert truth.info["floor_area_mm2"] == pytest.approx(area, rel=1e-12)
-        planes = [t for t in truth.model.terms if t.kind == "rigid_plane"]
-        total = sum(t.stiffness * t.nodes.size for t in planes)
-        assert total == pytest.approx(0.01 * area, rel=1e-12)
-        bottom = np.flatnonzero(np.abs(truth.model.mesh.X[:, 1]) < 1e-9)
-        assert sorted(np.concatenate([t.nodes for t in planes])) == sorted(bottom)
-    assert it.simpson_weights(np.linspace(0.0, 3.0, 7)).sum() == pytest.approx(3.0)
+        X, floor = _floor(quick, k_f, refine)
+        assert floor.widths.sum() == pytest.approx(quick.width)
+        u = np.zeros(X.size)
+        u.reshape(-1, 3)[:, 1] = -5.0 - d0
+        assert floor.force(u)[1] == pytest.approx(k_f * d0 * quick.length * quick.width,
+                                                  rel=1e-12)
+        assert floor.force(u)[0] == pytest.approx(0.0, abs=1e-15)      # frictionless
+    rng = np.random.default_rng(3)
+    u = 0.3 * rng.standard_normal(X.size)
+    u.reshape(-1, 3)[:, 1] += -5.0 - 0.2 * X[:, 0] / quick.length
+    R = floor.evaluate(u, 0.0)[0]
+    for dof in rng.choice(np.flatnonzero(R), 6, replace=False):
+        e = np.zeros_like(u)
+        e[dof] = 1e-6
+        fd = (floor.energy(u + e, 0.0) - floor.energy(u - e, 0.0)) / 2e-6
+        assert R[dof] == pytest.approx(fd, rel=1e-5, abs=1e-12)
+
+
+def test_floor_under_a_tilted_corner_is_the_wedge_closed_form(quick):
+    """The strip's tip corner pressed δ₀ into the floor, the strip tilted by α: the bottom
+    face meets the floor at α, the end face at 90° − α, and each side of the wedge takes
+    ∫ k_f δ dx = k_f δ₀² cot(angle) / 2 per width."""
+    k_f, d0, alpha = 0.02, 0.15, np.radians(26.0)
+    X, floor = _floor(quick, k_f, 3)
+    corner = np.array([quick.length, 0.0])
+    c, s_ = np.cos(-alpha), np.sin(-alpha)
+    rel = X[:, :2] - corner
+    moved = np.column_stack([c * rel[:, 0] - s_ * rel[:, 1], s_ * rel[:, 0] + c * rel[:, 1]])
+    moved += corner + np.array([0.0, -5.0 - d0])
+    u = np.zeros_like(X)
+    u[:, :2] = moved - X[:, :2]
+    expected = 0.5 * k_f * quick.width * d0 ** 2 * (1 / np.tan(alpha) + np.tan(alpha))
+    assert floor.force(u.ravel())[1] == pytest.approx(expected, rel=1e-9)
 
 
 def test_buoyancy_at_the_parts_density_cancels_its_weight(tmp_path):
