@@ -39,6 +39,7 @@ import numpy as np
 from scipy.optimize import least_squares
 from scipy.stats import qmc
 
+from ..plugin_checks import candidate_apply, candidate_parameters
 from .residuals import Observations, Simulated, Simulator, rms
 
 #: forward-difference step in the normalised parameter (fraction of the range)
@@ -193,13 +194,13 @@ class Combination(Candidate):
     def parameters(self, ctx):
         return [Parameter(f"{c.name}.{q.name}", q.unit, q.lower, q.upper, q.start, q.log,
                           q.nominal, q.description)
-                for c in self.parts for q in c.parameters(ctx)]
+                for c in self.parts for q in candidate_parameters(c, ctx)]
 
     def apply(self, data, values, ctx):
         for c in self.parts:
             mine = {k.split(".", 1)[1]: v for k, v in values.items()
                     if k.split(".", 1)[0] == c.name}
-            data = c.apply(data, mine, ctx)
+            data = candidate_apply(c, data, mine, ctx)
         return data
 
     def note(self, ctx):
@@ -290,7 +291,8 @@ class Objective:
         return {p.name: p.from_unit(zi) for p, zi in zip(self.params, z)}
 
     def tables(self, z) -> dict:
-        return self.candidate.apply(copy.deepcopy(self.ctx.data), self.values(z), self.ctx)
+        return candidate_apply(self.candidate, copy.deepcopy(self.ctx.data), self.values(z),
+                               self.ctx)
 
     def __call__(self, z) -> np.ndarray:
         z = np.clip(np.asarray(z, float), 0.0, 1.0)
@@ -322,7 +324,7 @@ def fit(candidate: Candidate, ctx: ModelContext, simulator: Simulator, obs: Obse
     are tried and the best begins the least-squares iterations.
     """
     t0 = _time.perf_counter()
-    params = candidate.parameters(ctx)
+    params = candidate_parameters(candidate, ctx)
     k = len(params)
     sims0 = simulator.simulations
     if not starts and k >= 2:

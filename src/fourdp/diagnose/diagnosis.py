@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import SolverError, UserError
+from ..plugin_checks import PluginError, material_at
 from ..modelfile import build_model, read_model_data
 from ..plugins import Plugins, plugin_manager
 from .candidates import Candidate, Fit, ModelContext, fit, nominal_fit
@@ -131,7 +132,7 @@ def active_materials(spec, t_end: float) -> list[str]:
     """Materials whose stimulus strain is not zero by the end of the recording."""
     times = np.linspace(0.0, max(t_end, 1e-9), 5)[1:]
     return [m.name for m in spec.model.materials
-            if any(np.any(np.asarray(m.stimulus_strain(t)) != 0) for t in times)]
+            if any(np.any(material_at(m, t)[3] != 0) for t in times)]    # checked eigenstrain
 
 
 def diagnose(model_path: str | Path, recording: str | Path | Recording,
@@ -318,6 +319,8 @@ def _try_fit(cand, ctx, sim, obs, sigma, skipped, **kw) -> Fit | None:
     or never solves is skipped with the reason, not fatal to the diagnosis."""
     try:
         result = fit(cand, ctx, sim, obs, sigma, **kw)
+    except PluginError:
+        raise                      # the plugin's own mistake: one line naming it
     except UserError as exc:
         skipped[cand.name] = f"its model could not be built: {exc}"
         return None

@@ -16,6 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from ..modelfile import build_model
+from ..plugin_checks import candidate_apply
 from .markers import map_markers
 from .recording import Recording
 from .residuals import simulation_times
@@ -108,7 +109,7 @@ def concealed_recording(case: ConcealedCase, source: str | Path, plugins, *,
                        float(frames[0]), float(frames[-1]))
     true = copy.deepcopy(data)
     for cand, values in case.effects:
-        true = plugins.candidates.get(cand)().apply(true, dict(values), ctx)
+        true = candidate_apply(plugins.candidates.get(cand)(), true, dict(values), ctx)
     length = data["geometry"]["length"]
     thickness = sum(layer["thickness"] for layer in data["geometry"]["layers"])
     markers = strip_markers(length, thickness, case.markers, start=case.start,
