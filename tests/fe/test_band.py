@@ -262,3 +262,30 @@ def test_condensation_gives_the_uncondensed_result(monkeypatch, case):
     assert np.abs(cond.positions - full.positions).max() < 1e-9
     assert np.abs(cond.positions - sparse.positions).max() < 1e-9
     assert np.abs(cond.final - model.mesh.X).max() > 1e-3            # it did deform
+
+
+def test_step_helpers_are_the_numpy_expressions_bit_for_bit():
+    """The compiled per-step helpers give exactly the numpy expressions they replace (the
+    error estimate sees the same numbers, so the steps are the same)."""
+    rng = np.random.default_rng(4)
+    ys = [rng.standard_normal(101) for _ in range(4)]
+    ts = (1.3, 1.1, 0.7, 0.55)
+    for t in (1.31, 1.9, 3.0):
+        assert np.array_equal(kernels.lagrange(ts[:3], tuple(ys[:3]), t),
+                              integrators._quadratic(list(ts[:3]), ys[:3], t))
+        assert np.array_equal(kernels.lagrange(ts, tuple(ys), t),
+                              integrators._cubic(list(ts), ys, t))
+    x = ys[0]
+    assert kernels.max_abs(x) == np.max(np.abs(x))
+    assert kernels.max_abs_diff(x, ys[1]) == np.max(np.abs(x - ys[1]))
+    assert np.isnan(kernels.max_abs(np.array([1.0, np.nan, 2.0])))
+    nel, nq = 7, 4
+    e0, e1 = rng.standard_normal((2, nel, nq, 2, 2))
+    zz0, zz1, zz, tau, lam, mu = rng.standard_normal((6, nel))
+    out = [np.empty((nel, nq, 2, 2)), np.empty(nel), np.empty(nel), np.empty(nel)]
+    a0, a1, a2 = 3.1, -2.7, 0.4
+    kernels.bdf_step_arrays(a0, a1, a2, e0, e1, zz0, zz1, zz, tau, lam, mu, *out)
+    scale = 1.0 + tau * a0
+    for got, want in zip(out, [a1 * e0 + a2 * e1, a0 * zz + (a1 * zz0 + a2 * zz1),
+                               lam * scale, mu * scale]):
+        assert np.array_equal(got, want)

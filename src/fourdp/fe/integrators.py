@@ -79,7 +79,7 @@ def _band_structure(model, free, order, gmap, condense: bool) -> dict:
             loc = np.flatnonzero(private[e])
             cond_local[e, :loc.size] = loc
             cond_dof[e, :loc.size] = edofs[e, loc]
-    return dict(envelope=envelope, index=envelope.element_index(ed_kept),
+    return dict(order=order, envelope=envelope, index=envelope.element_index(ed_kept),
                 kept=free[kept_k], kept_k=kept_k, kept_rows=rank[order[kept_k]],
                 cond=(cond_local, cond_dof, ed_kept if cmax else np.zeros((0, 0), np.int64)))
 
@@ -201,9 +201,9 @@ class _Implicit:
         # envelope of an LDLᵀ (no ties, no terms: a symmetric matrix of the elements alone)
         self.engine = "band" if isinstance(self.linear, linsolve.BandLDLT) and \
             not self.ncon and not model.terms else "sparse"
-        band_key = ("band engine", self.free.tobytes())
+        band_key = ("band engine", self.free.tobytes(), CONDENSE)
         if self.engine == "band" and band_key in model._cache:
-            order = model._cache[band_key][0]        # a rerun of the same model
+            order = model._cache[band_key]["order"]   # a rerun of the same model
         elif self.ncon:
             order = None
         elif getattr(self.linear, "uses_points", False):
@@ -216,7 +216,6 @@ class _Implicit:
         self.gmap = gmap                              # dof → solver row (−1: eliminated)
         self._pattern = None
         if self.engine == "band":                     # the CSC pattern only when asked for
-            band_key += (CONDENSE,)
             if band_key not in model._cache:
                 model._cache[band_key] = _band_structure(model, self.free, self.order,
                                                          gmap, CONDENSE)
@@ -231,6 +230,12 @@ class _Implicit:
             self.env_data = np.zeros(self.envelope.size)
             self.env_x = np.zeros(self.kept.size)
             self.residual = np.zeros(self.ndof)
+            nel, nq = model.geometry.wdet.shape
+            self.step_arrays = (np.zeros((nel, nq, self.dim, self.dim)), np.zeros(nel),
+                                np.zeros(nel), np.zeros(nel))
+            # constant prescribed values (fixed dofs, the free-body support): once
+            self.p_values = self.prescribed.rhs(0.0) if all(
+                g.history.times.size == 1 for g in self.prescribed.groups) else None
         else:
             self._pattern = Pattern(gmap[model.edofs], self.free.size, self.A)
         self.inertia = options.inertia
@@ -381,14 +386,13 @@ class _Implicit:
         m = self.model
         a0, a1, a2 = bdf_coefficients(order, dt, hist["dt_prev"])
         st = m.material_state(t)
-        h_eve = a1 * hist["eve"][0] + a2 * hist["eve"][1]
-        h_zz = a1 * hist["zz"][0] + a2 * hist["zz"][1]
-        zz_rate = a0 * st.zz + h_zz
-        scale = 1.0 + st.tau * a0
-        lam_t, mu_t = st.lam * scale, st.mu * scale
+        h_eve, zz_rate, lam_t, mu_t = self.step_arrays
+        kernels.bdf_step_arrays(a0, a1, a2, hist["eve"][0], hist["eve"][1], hist["zz"][0],
+                                hist["zz"][1], st.zz, st.tau, st.lam, st.mu, h_eve, zz_rate,
+                                lam_t, mu_t)
         f_ext = m.external_force(t)
         u = hist.get("u_start", hist["u_pred"]).copy()
-        u[self.p_dofs] = self.prescribed.rhs(t)
+        u[self.p_dofs] = self.prescribed.rhs(t) if self.p_values is None else self.p_values
         extra = np.zeros(0)
         corr, Xc, yc, du_c = self.cond_work
         cond_local, cond_dof, local_row = self.cond
@@ -523,6 +527,7 @@ def _implicit(model, times, opt, progress, observer=None, schedule=None):
     us = [np.zeros(ndof), np.zeros(ndof), np.zeros(ndof)]
     ts = [t0, t0, t0]
     u3, t3 = us[2], t0                # the fourth newest accepted state (the cubic start)
+    umax = [0.0, 0.0]                 # max |u| of us[0], us[1]
     vs = [np.zeros(ndof), np.zeros(ndof), np.zeros(ndof)]
     eves = [eve0, eve0.copy()]
     zzs = [st0.zz.copy(), st0.zz.copy()]
@@ -551,8 +556,8 @@ def _implicit(model, times, opt, progress, observer=None, schedule=None):
             u_pred = us[0].copy()
         elif n_acc == 1:
             u_pred = us[0] + (us[0] - us[1]) * dt / (ts[0] - ts[1])
-        else:
-            u_pred = _quadratic(ts, us, t + dt)
+        else:                           # _quadratic(ts, us, t + dt), compiled
+            u_pred = kernels.lagrange((ts[0], ts[1], ts[2]), (us[0], us[1], us[2]), t + dt)
         # Full Newton starts from the cubic through the last four accepted states (the
         # error estimate keeps the quadratic predictor): Fig. 2(b) 156 Newton iterations
         # instead of 202 for the same 48 steps (bench/forward.py), the 13 × 11 × 5 hex27
@@ -561,10 +566,11 @@ def _implicit(model, times, opt, progress, observer=None, schedule=None):
         # the cubic start that was 4e-6 mm from the full-Newton shape (1e-6 is tested)
         u_start = u_pred
         if opt.newton_start == "cubic" and n_acc >= 3 and not solver.linear.reuse:
-            u_start = _cubic([ts[0], ts[1], ts[2], t3], [us[0], us[1], us[2], u3], t + dt)
+            u_start = kernels.lagrange((ts[0], ts[1], ts[2], t3), (us[0], us[1], us[2], u3),
+                                       t + dt)      # _cubic, compiled
         hist = dict(dt_prev=dt_prev, eve=eves, zz=zzs, u=us, v=vs, u_pred=u_pred, lam=lam,
                     u_start=u_start)
-        scale = atol * solver.L + opt.rtol * np.max(np.abs(us[0]))
+        scale = atol * solver.L + opt.rtol * umax[0]
         # Newton stops well inside the step's error budget (quadratic convergence makes
         # the remaining error ~ the square of the last update)
         sol = solver.solve_step(t + dt, dt, order, hist, tol=max(1e-10 * solver.L, 1e-3 * scale))
@@ -588,8 +594,9 @@ def _implicit(model, times, opt, progress, observer=None, schedule=None):
             # BDF1 with a linear one: ½. The scale is global (a displacement field has
             # components that cross zero; per-component relative error would be meaningless)
             c = 2.0 / 11.0 if order == 2 else 0.5
-            scale = atol * solver.L + opt.rtol * max(np.max(np.abs(u)), np.max(np.abs(us[0])))
-            err = c * np.max(np.abs(u - u_pred)) / scale
+            u_max = kernels.max_abs(u)
+            scale = atol * solver.L + opt.rtol * max(u_max, umax[0])
+            err = c * kernels.max_abs_diff(u, u_pred) / scale
             if v is not None:
                 # with inertia the state is (u, v): control the velocity's error too (on
                 # u alone, tri3 Fig. 2(b) time-scaled drifts 0.85 mm from the converged
@@ -617,6 +624,7 @@ def _implicit(model, times, opt, progress, observer=None, schedule=None):
             observer(Step(solver, t_new, dt, dt_prev, order, u, lam_new, ts, us, n_acc,
                           range(first, out)))
         u3, t3 = us[2], ts[2]
+        umax = [kernels.max_abs(u) if n_acc == 0 else u_max, umax[0]]
         us = [u, us[0], us[1]]
         ts = [t_new, ts[0], ts[1]]
         eves = [eve, eves[0]]

@@ -755,3 +755,74 @@ def envelope_from_csc(indptr, indices, data, first, ptr, env):
                 if c < first[r]:
                     raise ValueError("envelope_from_csc: entry outside the envelope")
                 env[ptr[r] + c - first[r]] += data[p]
+
+
+# --- the implicit integrator's per-step vector arithmetic (small arrays: numpy's per-call
+# overhead is most of its cost there); each is the numpy expression it replaces, in the
+# same order of operations ----------------------------------------------------------------
+
+@njit(cache=True)
+def bdf_step_arrays(a0, a1, a2, eve0, eve1, zz0, zz1, zz, tau, lam, mu, h_eve, zz_rate,
+                    lam_t, mu_t):
+    """h_eve = a1·eve0 + a2·eve1; zz_rate = a0·zz + (a1·zz0 + a2·zz1); with the viscous
+    factor 1 + τ·a0 the effective Lamé constants lam_t, mu_t (outputs filled in place)."""
+    he = h_eve.reshape(-1)
+    e0 = eve0.reshape(-1)
+    e1 = eve1.reshape(-1)
+    for j in range(he.size):
+        he[j] = a1 * e0[j] + a2 * e1[j]
+    for e in range(zz.size):
+        zz_rate[e] = a0 * zz[e] + (a1 * zz0[e] + a2 * zz1[e])
+        scale = 1.0 + tau[e] * a0
+        lam_t[e] = lam[e] * scale
+        mu_t[e] = mu[e] * scale
+
+
+@njit(cache=True)
+def lagrange(ts, ys, t):
+    """The Lagrange polynomial through (ts[k], ys[k]) at t: weights as in
+    :func:`fourdp.fe.integrators._quadratic` (three points) or ``_cubic`` (four), the sum
+    from the newest point on."""
+    k = len(ts)
+    w = np.empty(k)
+    for i in range(k):
+        if k == 3:                      # the quadratic's weights, as written there
+            a, b = (i + 1) % 3, (i + 2) % 3
+            if i == 1:
+                a, b = 0, 2
+            w[i] = (t - ts[a]) * (t - ts[b]) / ((ts[i] - ts[a]) * (ts[i] - ts[b]))
+        else:
+            v = 1.0
+            for j in range(k):
+                if j != i:
+                    v *= (t - ts[j]) / (ts[i] - ts[j])
+            w[i] = v
+    n = ys[0].size
+    out = np.empty(n)
+    for d in range(n):
+        s = w[0] * ys[0][d]
+        for i in range(1, k):
+            s += w[i] * ys[i][d]
+        out[d] = s
+    return out
+
+
+@njit(cache=True)
+def max_abs(x):
+    """max |x| (0 for an empty array)."""
+    m = 0.0
+    for v in x:
+        if abs(v) > m or v != v:
+            m = abs(v)
+    return m
+
+
+@njit(cache=True)
+def max_abs_diff(x, y):
+    """max |x − y|."""
+    m = 0.0
+    for j in range(x.size):
+        d = abs(x[j] - y[j])
+        if d > m or d != d:
+            m = d
+    return m

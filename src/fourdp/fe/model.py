@@ -206,13 +206,15 @@ class Model:
     # -- material state at a time --------------------------------------------------------
     def material_state(self, t: float) -> "MaterialState":
         """Per-element Lamé constants, viscous time constant and eigenstrain at time t."""
-        self.check()
+        if "checked" not in self._cache:            # once per model (cleared with it)
+            self.check()
+            self._cache["checked"] = True
         dim = self.mesh.dim
         nm = len(self.materials)
-        lam_m, mu_m, tau_m = np.zeros(nm), np.zeros(nm), np.zeros(nm)
-        e4_m = np.zeros((nm, dim, dim))
+        per = np.zeros((nm, 5))                     # λ, μ, τ, zz and its rate
+        lam_m, mu_m, tau_m, zz_m, zzr_m = per.T
+        e4_m = np.zeros((nm, dim, dim))             # ε⁴ᴰ and its rate per material
         e4r_m = np.zeros((nm, dim, dim))
-        zz_m, zzr_m = np.zeros(nm), np.zeros(nm)
         plane_stress = dim == 2 and self.plane == "stress"
         axes = np.arange(dim)
         for k, mat in enumerate(self.materials):
@@ -235,8 +237,8 @@ class Model:
             if dim == 2 and self.plane == "strain" and self.stimulus_zz:
                 zz_m[k], zzr_m[k] = -eps[2], -rate[2]
         idx = self.element_material
-        return MaterialState(lam_m[idx], mu_m[idx], tau_m[idx], e4_m[idx], e4r_m[idx],
-                             zz_m[idx], zzr_m[idx])
+        lam, mu, tau, zz, zzr = per[idx].T.copy()   # one gather, contiguous rows
+        return MaterialState(lam, mu, tau, e4_m[idx], e4r_m[idx], zz, zzr)
 
     # -- kernels wrapped -----------------------------------------------------------------
     def kinematics(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
