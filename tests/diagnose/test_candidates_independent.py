@@ -134,12 +134,14 @@ def test_gravity_recovers_the_fluid_density(fitted):
 
 
 def test_rigid_plane_recovers_a_soft_floor(fitted):
-    """A floor 4.1 mm below, a foundation of 0.028 N/mm³ (per-node penalties over Simpson
-    areas of the bottom face in the truth): the offset within 1%, the modulus within 10%
-    or two standard errors."""
+    """A floor 4.1 mm below, a foundation of 0.028 N/mm³ (in the truth the foundation's
+    pressure integrated exactly along the bottom boundary's segments; here nodal
+    penalties over the nodes' shares): the offset within 2% (0.08 mm, a twelfth of the
+    node spacing: where the tip corner meets the floor, a continuous contact patch and a
+    nodal one differ), the modulus within 10% or two standard errors."""
     case, f, r0 = fitted("compliant_floor", 1)
     assert r0 > 10 * case.noise
-    assert _close(f.values["offset"], case.params["offset"], 0.01)
+    assert _close(f.values["offset"], case.params["offset"], 0.02)
     k, dk = f.values["stiffness"], f.errors["stiffness"]
     assert abs(k - case.params["stiffness"]) < max(0.1 * case.params["stiffness"], 2 * dk)
     assert f.rms < 1.2 * case.noise
