@@ -35,7 +35,7 @@ def test_json_is_one_object_with_the_verdict_and_numbers(json_run):
                 "distinguishable"):
         assert key in payload
     assert payload["verdict"] == "physics" and payload["explanation"] == "clamp_compliance"
-    assert abs(payload["parameters"]["stiffness"]["value"] - 1.0) < 0.05
+    assert abs(payload["parameters"]["grip"]["value"] - 1.0) < 0.05   # the old spring bed of K
     assert payload["rms_after"] < 1.5 * payload["noise"] < payload["rms_before"]
     assert [r["candidate"] for r in payload["ranking"]][:2] == ["nominal", "clamp_compliance"]
 
