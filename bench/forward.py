@@ -54,16 +54,22 @@ def compile_times() -> tuple[float, float]:
 
 #: the Fig. 2(b) paths compared in one run, oldest first: each adds one change to the one
 #: before it (SolverOptions fields; the first is the path before issue 14)
-#: and fourdp.fe.integrators flags (the band engine's static condensation)
+#: and fourdp.fe.integrators flags (the band engine's static condensation and modified
+#: Newton)
 PATHS = [
     ("sparse superlu_rcm, predictor start (old)",
-     dict(linear_solver="superlu_rcm", newton_start="predictor"), dict(CONDENSE=False)),
+     dict(linear_solver="superlu_rcm", newton_start="predictor"),
+     dict(CONDENSE=False, MODIFIED_NEWTON_BAND=False)),
     ("band engine, predictor start", dict(linear_solver="auto", newton_start="predictor"),
-     dict(CONDENSE=False)),
+     dict(CONDENSE=False, MODIFIED_NEWTON_BAND=False)),
     ("band engine, cubic Newton start", dict(linear_solver="auto", newton_start="cubic"),
-     dict(CONDENSE=False)),
+     dict(CONDENSE=False, MODIFIED_NEWTON_BAND=False)),
     ("band engine + condensation in the elements",
-     dict(linear_solver="auto", newton_start="cubic"), dict(CONDENSE=True)),
+     dict(linear_solver="auto", newton_start="cubic"),
+     dict(CONDENSE=True, MODIFIED_NEWTON_BAND=False)),
+    ("band engine + modified Newton (default)", dict(linear_solver="auto",
+                                                     newton_start="cubic"),
+     dict(CONDENSE=True, MODIFIED_NEWTON_BAND=True)),
 ]
 
 

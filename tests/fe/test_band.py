@@ -191,6 +191,7 @@ def test_auto_runs_small_systems_on_the_band_engine():
 def test_band_engine_gives_the_sparse_path_result(monkeypatch, inertia):
     """The same run (same Newton start) on the band engine and on the sparse superlu_rcm
     path: the same steps and Newton iterations, the same shapes to round-off."""
+    monkeypatch.setattr(integrators, "MODIFIED_NEWTON_BAND", False)     # full Newton
     spec = _fig2b_small()
     opts = dataclasses.replace(spec.options, inertia=inertia)
     if inertia:                        # time-scaled so that the dynamic run is short
@@ -209,10 +210,11 @@ def test_band_engine_gives_the_sparse_path_result(monkeypatch, inertia):
     assert spec.model.simulate(spec.times, opts).stats["linear_solver"] == "superlu_rcm"
 
 
-def test_cubic_newton_start_same_steps_fewer_iterations():
+def test_cubic_newton_start_same_steps_fewer_iterations(monkeypatch):
     """The cubic Newton start changes where Newton begins, not what it converges to: the
     same accepted steps, the final shape within the Newton tolerance (~1e-3 of the step's
     error scale), fewer iterations."""
+    monkeypatch.setattr(integrators, "MODIFIED_NEWTON_BAND", False)     # full Newton
     spec = _fig2b_small()
     new = spec.model.simulate(spec.times, spec.options)
     old = spec.model.simulate(spec.times, dataclasses.replace(spec.options,
@@ -235,6 +237,7 @@ def test_condensation_gives_the_uncondensed_result(monkeypatch, case):
     as the sparse path). With a nodal force on a condensed corner node and a clamped end,
     also with inertia (lumped masses on condensed and kept dofs); in 3D (hex27: centre,
     face and edge nodes) on the band strategy named explicitly."""
+    monkeypatch.setattr(integrators, "MODIFIED_NEWTON_BAND", False)     # full Newton
     opts = fourdp.SolverOptions()
     times = [0.0, 0.5, 1.0]
     if case == "hex27":
@@ -289,3 +292,27 @@ def test_step_helpers_are_the_numpy_expressions_bit_for_bit():
     for got, want in zip(out, [a1 * e0 + a2 * e1, a0 * zz + (a1 * zz0 + a2 * zz1),
                                lam * scale, mu * scale]):
         assert np.array_equal(got, want)
+
+
+@pytest.mark.parametrize("inertia", [False, True])
+def test_modified_newton_on_the_band_engine(monkeypatch, inertia):
+    """A factorisation kept over the iterations of a step while the state stays close to
+    where it was taken: the same steps, fewer factorisations, the final shape within the
+    Newton tolerance (1e-3 of the step's error scale; measured 0.39 of it quasi-static,
+    0.008 with inertia) of full Newton's. Output frames between step ends are interpolated
+    on step times that move with where Newton stops: within a few tolerances (1.5)."""
+    spec = _fig2b_small()
+    opts = dataclasses.replace(spec.options, inertia=inertia)
+    if inertia:
+        for mat in spec.model.materials:
+            mat.density *= 1e6
+    modified = spec.model.simulate(spec.times, opts)
+    monkeypatch.setattr(integrators, "MODIFIED_NEWTON_BAND", False)
+    full = spec.model.simulate(spec.times, opts)
+    assert full.stats["factorizations"] == full.stats["newton_iterations"]
+    assert modified.stats["steps"] == full.stats["steps"]
+    assert modified.stats["factorizations"] < 0.9 * full.stats["factorizations"]
+    tol = 1e-3 * (1e-6 * spec.model.characteristic_length()
+                  + 1e-3 * np.abs(full.final - spec.model.mesh.X).max())
+    assert np.abs(modified.final - full.final).max() < tol
+    assert np.abs(modified.positions - full.positions).max() < 5.0 * tol

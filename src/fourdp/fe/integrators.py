@@ -79,9 +79,22 @@ def _band_structure(model, free, order, gmap, condense: bool) -> dict:
             loc = np.flatnonzero(private[e])
             cond_local[e, :loc.size] = loc
             cond_dof[e, :loc.size] = edofs[e, loc]
+    X = model.mesh.X[conn]                         # (nel, nen, dim)
+    gaps = np.linalg.norm(X[:, :, None] - X[:, None, :], axis=-1)
+    gaps[:, np.arange(nen), np.arange(nen)] = np.inf
     return dict(order=order, envelope=envelope, index=envelope.element_index(ed_kept),
+                h_min=float(gaps.min()),
                 kept=free[kept_k], kept_k=kept_k, kept_rows=rank[order[kept_k]],
                 cond=(cond_local, cond_dof, ed_kept if cmax else np.zeros((0, 0), np.int64)))
+
+
+#: modified Newton on the band engine (when ``auto`` chose it): a factorisation is kept for
+#: the next iterations of a step while the state stays within DU_REUSE of the smallest node
+#: spacing of an element (a strain change of about that) from where it was taken and the
+#: iteration contracts by THETA_REFRESH; Fig. 2(b): 125 factorisations in 168 iterations
+#: instead of 156 in 156, final shape within 4e-9 mm, output frames within 6e-6 mm
+MODIFIED_NEWTON_BAND = True
+DU_REUSE = 0.02
 
 
 def band_engine_fits(model, n: int, ncon: int) -> bool:
@@ -194,8 +207,12 @@ class _Implicit:
         # pattern is built (a band ordering then costs nothing per Newton iteration)
         n = self.free.size + self.ncon
         name = options.linear_solver
+        # modified Newton on the band engine only when auto chose it: a named strategy runs
+        # the full Newton iteration, whose result does not depend on the strategy
+        self.modified_newton = False
         if name == "auto" and band_engine_fits(model, n, self.ncon):
             name = "band"
+            self.modified_newton = MODIFIED_NEWTON_BAND
         self.linear = linsolve.make(name, n, self.dim, bordered=bool(self.ncon))
         # the band engine: residual and tangent in one serial pass, straight into the
         # envelope of an LDLᵀ (no ties, no terms: a symmetric matrix of the elements alone)
@@ -227,6 +244,8 @@ class _Implicit:
             m_el = model.edofs.shape[1]
             self.cond_work = (np.zeros(self.ndof), np.zeros((nel, cmax, m_el)),
                               np.zeros((nel, cmax)), np.zeros((nel, cmax)))
+            self.cond_held = (np.zeros((nel, cmax, cmax)), np.zeros((nel, cmax, m_el)))
+            self.h_min = b["h_min"]
             self.env_data = np.zeros(self.envelope.size)
             self.env_x = np.zeros(self.kept.size)
             self.residual = np.zeros(self.ndof)
@@ -415,31 +434,50 @@ class _Implicit:
         prev_step = np.inf
         stats = self.stats
         clock = _time.perf_counter
+        cond = (cond_local, cond_dof, b_ext, cdiag, corr, Xc, yc) + self.cond_held
+        reuse_du = DU_REUSE * self.h_min if self.modified_newton else -1.0
+        held = False                          # env holds the LDLᵀ of this step's tangent
+        u_held = None
         for it in range(1, self.opt.max_newton + 1):
             t_asm = clock()
             if self.inertia:
                 extra = self.M @ (a0 * (a0 * u + h_u) + h_v)
-                b_ext = f_ext - extra
+                cond = (cond_local, cond_dof, f_ext - extra) + cond[3:]
+            fresh = not held
             kernels.element_pass(U, conn, g.dNdX, g.wdet, st.e4, h_eve, a0, st.lam, st.mu,
-                                 st.tau, st.zz, zz_rate, lam_t, mu_t, f, eve, data, index, 2,
-                                 (cond_local, cond_dof, b_ext, cdiag, corr, Xc, yc))
-            if self.inertia:
+                                 st.tau, st.zz, zz_rate, lam_t, mu_t, f, eve, data, index,
+                                 2 if fresh else 3, cond)
+            if self.inertia and fresh:
                 data[mass_pos] += mass_val
+            if fresh:
+                u_held = u.copy()
             t_sol = clock()
+            # a kept factorisation must contract: an update no smaller than the last one is
+            # not applied (status 3), and the iteration is repeated with a new tangent
             status, step = kernels.newton_update(f.reshape(-1), f_ext, extra, self.kept,
                                                  self.kept_rows, env.first, env.ptr, data, x,
-                                                 u, R, half_L, corr, cond_dof, local_row, Xc,
-                                                 yc, du_c)
+                                                 u, R, half_L if fresh else min(half_L,
+                                                                               prev_step),
+                                                 corr, cond_dof, local_row, Xc, yc, du_c,
+                                                 fresh)
             t_end = clock()
             stats["time_assembly_s"] += t_sol - t_asm
             stats["time_linear_solve_s"] += t_end - t_sol
             if status == 1 or status == 2:    # a non-finite residual, a zero pivot
                 return None
-            stats["factorizations"] += 1
-            if status:                        # diverging: a wild update, cut the step
-                return None
+            if fresh:
+                stats["factorizations"] += 1
+            if status:
+                if fresh:                     # diverging: a wild update, cut the step
+                    return None
+                held = False                  # the kept tangent does not contract
+                continue
             theta = step / prev_step
             prev_step = step
+            # modified Newton (MODIFIED_NEWTON_BAND): keep the factorisation while the
+            # state stays within DU_REUSE of the smallest node spacing of where it was
+            # taken and the iteration contracts by THETA_REFRESH or better
+            held = theta <= THETA_REFRESH and kernels.max_abs_diff(u, u_held) <= reuse_du
             if step <= tol or (it > 1 and theta < 0.5 and theta / (1.0 - theta) * step <= tol):
                 kernels.element_pass(U, conn, g.dNdX, g.wdet, st.e4, h_eve, a0, st.lam,
                                      st.mu, st.tau, st.zz, zz_rate, lam_t, mu_t, f, eve,

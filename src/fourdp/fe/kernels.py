@@ -335,7 +335,8 @@ def csc_positions(rows, cols, indptr, indices):
 
 
 _NO_CONDENSATION = (np.zeros((0, 0), np.int64), np.zeros((0, 0), np.int64), np.zeros(0),
-                    np.zeros(0), np.zeros(0), np.zeros((0, 0, 0)), np.zeros((0, 0)))
+                    np.zeros(0), np.zeros(0), np.zeros((0, 0, 0)), np.zeros((0, 0)),
+                    np.zeros((0, 0, 0)), np.zeros((0, 0, 0)))
 
 
 def element_pass(u, conn, dNdX, wdet, e4, h_eve, a0, lam, mu, tau, zz, zz_rate,
@@ -344,8 +345,8 @@ def element_pass(u, conn, dNdX, wdet, e4, h_eve, a0, lam, mu, tau, zz, zz_rate,
     :func:`_element_pass`, compiled for the dimension and the nodes per element (tuples of
     that length select the specialisation, so every loop bound is a constant: 1.4× faster
     on quad9 than with the bounds read from the arrays, the same bits). ``condensation``:
-    the arrays (cond_local, cond_dof, b_ext, cdiag, corr, Xc, yc) of :func:`_element_pass`,
-    or None."""
+    the arrays (cond_local, cond_dof, b_ext, cdiag, corr, Xc, yc, Minv, KCs) of
+    :func:`_element_pass`, or None."""
     _element_pass((0,) * dNdX.shape[3], (0,) * dNdX.shape[2], u, conn, dNdX, wdet, e4,
                   h_eve, a0, lam, mu, tau, zz, zz_rate, lam_t, mu_t, f, eve, env, env_index,
                   mode, *(condensation or _NO_CONDENSATION))
@@ -354,7 +355,7 @@ def element_pass(u, conn, dNdX, wdet, e4, h_eve, a0, lam, mu, tau, zz, zz_rate,
 @njit(cache=True)
 def _element_pass(dim_tag, node_tag, u, conn, dNdX, wdet, e4, h_eve, a0, lam, mu, tau, zz,
                   zz_rate, lam_t, mu_t, f, eve, env, env_index, mode, cond_local, cond_dof,
-                  b_ext, cdiag, corr, Xc, yc):
+                  b_ext, cdiag, corr, Xc, yc, Minv, KCs):
     """One serial pass over the elements at displacements u (nn, dim); ``dim_tag`` and
     ``node_tag`` are tuples of length dim and nodes per element.
 
@@ -379,8 +380,10 @@ def _element_pass(dim_tag, node_tag, u, conn, dNdX, wdet, e4, h_eve, a0, lam, mu
     pivoting), the Schur complement K − K_·C X of the other entries goes into ``env`` and
     K_·C y into ``corr`` (ndof, zeroed first: the residual of the kept dofs becomes R − corr);
     X and y are kept in ``Xc`` (nel, c, m) and ``yc`` (nel, c) for the update of the
-    condensed dofs, du_C = −y − X du (:func:`newton_update`). A singular K_CC leaves
-    ``yc[e, 0]`` NaN. ``env_index`` then holds only entries of kept dofs.
+    condensed dofs, du_C = −y − X du (:func:`newton_update`), K_CC⁻¹ in ``Minv`` (nel, c, c)
+    and K_C· in ``KCs`` (nel, c, m) for ``mode`` 3: the residual of mode 1 with y and corr
+    of the tangent last condensed (modified Newton: a kept factorisation). A singular K_CC
+    leaves ``yc[e, 0]`` NaN. ``env_index`` then holds only entries of kept dofs.
     """
     nel, nq = dNdX.shape[0], dNdX.shape[1]
     dim = len(dim_tag)
@@ -398,13 +401,14 @@ def _element_pass(dim_tag, node_tag, u, conn, dNdX, wdet, e4, h_eve, a0, lam, mu
     m_el = nen * dim
     cmax = cond_local.shape[1]
     KC = np.empty((cmax, m_el))        # the condensed rows of the element matrix
-    W = np.empty((cmax, cmax + m_el + 1))   # [K_CC | K_C· | r_C], eliminated in place
+    W = np.empty((cmax, 2 * cmax + m_el + 1))   # [K_CC | K_C· | r_C | I], eliminated
+    rc = np.empty(cmax)
     if mode >= 1:
         f[:] = 0.0
     if mode == 2:
         env[:] = 0.0
-        if cmax:
-            corr[:] = 0.0
+    if mode >= 2 and cmax:
+        corr[:] = 0.0
     for e in range(nel):
         for q in range(nq):
             g = dNdX[e, q]
@@ -488,6 +492,25 @@ def _element_pass(dim_tag, node_tag, u, conn, dNdX, wdet, e4, h_eve, a0, lam, mu
                                 s += g[a, J] * A[J, L]
                             T[blk, a, q * dim + L] = s
                     blk += 1
+        if mode == 3 and cmax and cond_local[e, 0] >= 0:
+            # the condensed residual with the kept K_CC⁻¹ and K_C·: y = K_CC⁻¹ r_C, K_·C y
+            nc = 0
+            while nc < cmax and cond_local[e, nc] >= 0:
+                nc += 1
+            for j in range(nc):
+                dj = cond_dof[e, j]
+                rc[j] = f[dj // dim, dj % dim] - b_ext[dj]
+            for j in range(nc):
+                s = 0.0
+                for j2 in range(nc):
+                    s += Minv[e, j, j2] * rc[j2]
+                yc[e, j] = s
+            for p in range(m_el):
+                if env_index[e, p, p] >= 0:
+                    s = 0.0
+                    for j in range(nc):
+                        s += KCs[e, j, p] * yc[e, j]
+                    corr[conn[e, p // dim] * dim + p % dim] += s
         if mode == 2:
             # K_ik[a, c] = Σ_points T_ik[a] · G[c]; the blocks i = k are symmetric in (a, c),
             # the blocks k < i the transposes of (k, i)
@@ -513,7 +536,7 @@ def _element_pass(dim_tag, node_tag, u, conn, dNdX, wdet, e4, h_eve, a0, lam, mu
                 continue
             # the condensed rows K_C· (kept for the Schur complement: K_·C = K_C·ᵀ), then
             # [K_CC + cdiag | K_C· | r_C] eliminated in place: X = K_CC⁻¹ K_C·, y = K_CC⁻¹ r_C
-            ncol = nc + m_el + 1
+            ncol = 2 * nc + m_el + 1
             for j in range(nc):
                 pj = cond_local[e, j]
                 aj, ij = pj // dim, pj % dim
@@ -524,9 +547,11 @@ def _element_pass(dim_tag, node_tag, u, conn, dNdX, wdet, e4, h_eve, a0, lam, mu
                 dj = cond_dof[e, j]
                 for j2 in range(nc):
                     W[j, j2] = KC[j, cond_local[e, j2]]
+                    W[j, nc + m_el + 1 + j2] = 1.0 if j2 == j else 0.0
                 W[j, j] += cdiag[dj]
                 for q in range(m_el):
                     W[j, nc + q] = KC[j, q]
+                    KCs[e, j, q] = KC[j, q]
                 W[j, nc + m_el] = f[dj // dim, dj % dim] - b_ext[dj]
             if not _eliminate(W, nc, ncol):
                 yc[e, 0] = np.nan
@@ -535,6 +560,8 @@ def _element_pass(dim_tag, node_tag, u, conn, dNdX, wdet, e4, h_eve, a0, lam, mu
                 for q in range(m_el):
                     Xc[e, j, q] = W[j, nc + q]
                 yc[e, j] = W[j, nc + m_el]
+                for j2 in range(nc):
+                    Minv[e, j, j2] = W[j, nc + m_el + 1 + j2]
             for a in range(nen):
                 for i in range(dim):
                     p = a * dim + i
@@ -667,7 +694,7 @@ def envelope_solve(first, ptr, env, x):
 
 @njit(cache=True)
 def newton_update(f, f_ext, extra, free, rows, first, ptr, env, x, u, R, max_step,
-                  corr, cond_dof, local_row, Xc, yc, du_c):
+                  corr, cond_dof, local_row, Xc, yc, du_c, refactor):
     """One Newton update of the band engine after :func:`element_pass` filled the internal
     force ``f`` (ndof,) and the tangent's envelope ``env``: the residual R = f − f_ext
     (+ ``extra``, e.g. the inertia force, when it is not empty) into ``R``; the right-hand
@@ -678,6 +705,9 @@ def newton_update(f, f_ext, extra, free, rows, first, ptr, env, x, u, R, max_ste
     and ``rows`` are the kept dofs, their right-hand side is −(R − corr), and the condensed
     dofs get du_C = −y − X du of their element (``local_row`` (nel, m): the row of each
     local dof, −1 if not kept; ``du_c`` (nel, c) a buffer).
+
+    ``refactor`` False: ``env`` already holds the LDLᵀ of an earlier tangent (modified
+    Newton), which solves this residual.
 
     Returns (status, step): status 0 — updated, ``step`` the largest update component;
     1 — the residual is not finite; 2 — a zero pivot; 3 — the update is not finite or
@@ -705,7 +735,7 @@ def newton_update(f, f_ext, extra, free, rows, first, ptr, env, x, u, R, max_ste
     for k in range(nf):
         if not np.isfinite(x[k]):
             return 1, 0.0
-    if envelope_ldlt(first, ptr, env):
+    if refactor and envelope_ldlt(first, ptr, env):
         return 2, 0.0
     envelope_solve(first, ptr, env, x)
     step = 0.0
