@@ -28,7 +28,6 @@ from __future__ import annotations
 import argparse
 import json
 import multiprocessing
-import os
 import statistics
 import sys
 import time
@@ -172,7 +171,7 @@ def report(rows: list[dict], sizes: dict, truths: dict) -> str:
                "refitted on the refined mesh where the diagnosis did)")
     for r in ok_rows:
         for name, v in r["recovery"].items():
-            unit = it.UNITS[name]
+            unit = it.unit(r["effect"], name)
             if v.get("fitted") is None:
                 out.append(f"  {r['case']:{w}s} {name:14s} true {v['true']:<10.4g} {unit:10s} "
                            f"not fitted (named: {r['said']})")
@@ -273,13 +272,18 @@ def _select(names: str | None) -> list:
     return [c for c in cases if c.name in wanted or c.effect in wanted]
 
 
+def _one_thread():
+    """A worker's numba kernels on one thread: the processes share the cores."""
+    import numba
+    numba.set_num_threads(1)
+
+
 def _map(fn, tasks, jobs):
     if jobs <= 1:
         for t in tasks:
             yield fn(t)
         return
-    os.environ.setdefault("NUMBA_NUM_THREADS", "1")       # one core per process
-    with ProcessPoolExecutor(max_workers=jobs,
+    with ProcessPoolExecutor(max_workers=jobs, initializer=_one_thread,
                              mp_context=multiprocessing.get_context("spawn")) as pool:
         yield from pool.map(fn, tasks)
 

@@ -116,6 +116,12 @@ PARAMETERS = {
 }
 UNITS = {"rotational": "N·mm/rad", "stiffness": "N/mm", "diffusivity": "mm²/s", "tau1": "s",
          "tau2": "s", "weight2": "1", "fluid_density": "tonne/mm³", "offset": "mm"}
+
+
+def unit(effect: str, name: str) -> str:
+    """The unit of truth parameter ``name`` of ``effect`` (a floor's stiffness is a
+    foundation modulus, N/mm³; a jaw's is N/mm)."""
+    return "N/mm³" if (effect, name) == ("compliant_floor", "stiffness") else UNITS[name]
 SEEDS = (1, 2)
 
 
@@ -132,7 +138,7 @@ def fitted_key(effect: str, name: str) -> str:
 class TruthCase:
     """One benchmark case: an effect, its drawn parameters and tracking noise.
 
-    ``params`` (truth parameter → value, units in :data:`UNITS`); ``noise`` σ (mm);
+    ``params`` (truth parameter → value, units: :func:`unit`); ``noise`` σ (mm);
     ``weight``: the nominal model includes the part's weight in air (the jaw case: see the
     module doc) — diagnose against :func:`nominal_for`."""
 
@@ -244,8 +250,8 @@ def diffusion_profile(D: float, h: float, surface, times, edges, *, cells: int =
 
     Crank–Nicolson on ``cells`` equal cells (node-centred finite differences, a ghost node
     at the sealed face), two backward-Euler half steps first (Rannacher: no oscillation
-    from a sudden surface value), steps of ``dt`` (default: the diffusion time h²/D or
-    the span over 2000, whichever is smaller, /50 … capped to 4000 steps over the span).
+    from a sudden surface value), steps of ``dt`` (default: 50 steps per diffusion time
+    h²/D, or per span if that is shorter, and 400–4000 steps over the span).
     Band means are the trapezoid rule of the nodal profile (exact for the piecewise-linear
     profile; the band edges are snapped to the nearest node)."""
     times = np.asarray(times, float)
@@ -795,7 +801,8 @@ def make_recording(case: TruthCase, nominal: str | Path = MODEL, *, refine: int 
     rng = np.random.default_rng([zlib.crc32(case.effect.encode()), case.seed, 7919])
     clean = truth["positions"]
     noisy = clean + case.noise * rng.standard_normal(clean.shape)
-    params = ", ".join(f"{k} = {v:.6g} {UNITS[k]}" for k, v in case.params.items()) or "none"
+    params = ", ".join(f"{k} = {v:.6g} {unit(case.effect, k)}"
+                       for k, v in case.params.items()) or "none"
     meta = {"source": f"independent truth (bench/independent_truth.py): hex27 slab "
                       f"{'×'.join(map(str, truth['info']['nodes']))} nodes",
             "effect": case.effect, "truth": params,
