@@ -44,7 +44,10 @@ def _nominal_2d(path, nodes, frames, weight=False):
     spec = build_model(data, path)
     span = frames[-1] - frames[0]
     run = np.concatenate([[-1e-3 * span], frames])
-    result = spec.model.simulate(run, fourdp.SolverOptions(rtol=it.TRUTH_RTOL))
+    # the sparse LU with full Newton, as the 3D slab runs (the band engine's modified
+    # Newton would move the solution within the Newton tolerance, ~1e-4 mm)
+    result = spec.model.simulate(run, fourdp.SolverOptions(rtol=it.TRUTH_RTOL,
+                                                           linear_solver="superlu"))
     nom = it.Nominal.read(path)
     markers = it.marker_places(nom.length, nom.thickness)
     return map_markers(spec.model.mesh, markers).positions(result.positions[1:])
