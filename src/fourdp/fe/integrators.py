@@ -396,6 +396,17 @@ class _Implicit:
                 return u, lam, eve, st.zz.copy(), v, reaction, it
         return None
 
+    def initial_strain(self, st):
+        """ε^VE = E − ε⁴ᴰ at zero displacement (E = 0), from the band engine's pass."""
+        g = self.model.geometry
+        eve = np.empty(g.dNdX.shape[:2] + (self.dim, self.dim))
+        z = np.zeros(0)
+        kernels.element_pass(np.zeros((self.model.mesh.n_nodes, self.dim)),
+                             self.model.mesh.conn, g.dNdX, g.wdet, st.e4, eve, 0.0, z, z, z,
+                             z, z, z, z, np.zeros((0, self.dim)), eve, z,
+                             np.zeros((0, 0, 0), np.int64), 0)
+        return eve
+
     def _solve_step_band(self, t, dt, order, hist, tol):
         """:meth:`solve_step` on the band engine: the same Newton iteration (full Newton,
         the same stopping rule), with F, ε^VE, the stress, the internal force and the
@@ -554,8 +565,11 @@ def _implicit(model, times, opt, progress, observer=None, schedule=None):
     t0, t_end = float(times[0]), float(times[-1])
     st0 = model.material_state(t0)
     nq = model.geometry.wdet.shape[1]
-    F0, E0 = model.kinematics(np.zeros((model.mesh.n_nodes, solver.dim)))
-    eve0 = E0 - st0.e4[:, None]
+    if solver.engine == "band":       # the engine's own serial pass (no threaded kernel)
+        eve0 = solver.initial_strain(st0)
+    else:
+        F0, E0 = model.kinematics(np.zeros((model.mesh.n_nodes, solver.dim)))
+        eve0 = E0 - st0.e4[:, None]
     span = max(t_end - t0, 1e-12)
     dt = opt.dt_initial or span * 3e-4
     dt_max = opt.dt_max or span / 4.0

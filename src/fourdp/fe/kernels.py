@@ -582,7 +582,7 @@ def _element_pass(dim_tag, node_tag, u, conn, dNdX, wdet, e4, h_eve, a0, lam, mu
                                 env[idx[q]] += v
 
 
-@njit(cache=True, inline="always")
+@njit(cache=True)
 def _block_entry(K, dim, a, i, c, k):
     """Entry (a·dim + i, c·dim + k) of an element matrix kept as blocks i ≤ k, the blocks
     i = k as their upper triangle in (a, c)."""
@@ -624,7 +624,7 @@ def _eliminate(W, n, ncol):
     return True
 
 
-@njit(cache=True, fastmath={"reassoc"}, inline="always")
+@njit(cache=True, fastmath={"reassoc"})
 def _dot(a, b, n):
     """Σ a[j] b[j], j < n, reassociated (so that it vectorises)."""
     s = 0.0
