@@ -518,8 +518,7 @@ def _element_pass(dim_tag, node_tag, u, conn, dNdX, wdet, e4, h_eve, a0, lam, mu
             for i in range(dim):
                 for k in range(i, dim):
                     for a in range(nen):
-                        for c in range(a if i == k else 0, nen):
-                            K[blk, a, c] = _dot(T[blk, a], Gf[c], nqd)
+                        _dot_row(T[blk, a], Gf, K[blk, a], a if i == k else 0, nqd)
                     blk += 1
             nc = 0
             while nc < cmax and cond_local[e, nc] >= 0:
@@ -622,6 +621,31 @@ def _eliminate(W, n, ncol):
                     W[r, c] -= fac * W[k, c]
                 W[r, k] = 0.0
     return True
+
+
+@njit(cache=True, fastmath={"reassoc"})
+def _dot_row(t, G, out, c0, n):
+    """out[c] = Σ_j t[j] G[c, j] (j < n) for c ≥ c0, three c at a time (t read once for
+    three dot products), reassociated so that they vectorise."""
+    nc = G.shape[0]
+    c = c0
+    while c + 3 <= nc:
+        g0, g1, g2 = G[c], G[c + 1], G[c + 2]
+        s0 = 0.0
+        s1 = 0.0
+        s2 = 0.0
+        for j in range(n):
+            v = t[j]
+            s0 += v * g0[j]
+            s1 += v * g1[j]
+            s2 += v * g2[j]
+        out[c] = s0
+        out[c + 1] = s1
+        out[c + 2] = s2
+        c += 3
+    while c < nc:
+        out[c] = _dot(t, G[c], n)
+        c += 1
 
 
 @njit(cache=True, fastmath={"reassoc"})
