@@ -7,15 +7,20 @@
    integrator, on every path of :data:`PATHS` (the old one and each change of issue 14 in
    turn) in the same run: median wall and CPU time, steps, Newton iterations, each path's
    speed-up over the old path and over the path before it, and its distance from the old
-   path's shapes.
-3. Both integrators on a time-scaled Fig. 2(b) — density × 1e6, TPU viscosity 0.1 MPa·s,
+   path's shapes. Then where its time goes: the element passes (residual and tangent),
+   the linear solves (LDLᵀ, solve, update) and the rest (Python per step).
+3. Larger problems on the sparse path, where only the cubic Newton start applies:
+   Fig. 2(b) at 61 × 17 nodes (2071 unknowns, SuperLU minimum degree) and the 3D gripper
+   finger at 13 × 11 × 5 hex27 nodes (2145 unknowns), old start against new, one run each
+   (``--no-large`` skips them).
+4. Both integrators on a time-scaled Fig. 2(b) — density × 1e6, TPU viscosity 0.1 MPa·s,
    on the paper's own triangles — that explicit RK23 can finish (SPEC §2: at physical
    density it needs microsecond steps): wall times, their ratio, steps, and how far the
    two tip trajectories are apart (same equations of motion, so they should coincide),
    and each one's distance to a tightly converged reference (RK23 at RelTol 1e-6, AbsTol
    1e-9; checked against the implicit one at rtol 1e-7): which integrator carries the gap.
 
-Run: ``make bench`` (or ``.venv/bin/python bench/forward.py``).
+Run: ``make bench`` (or ``.venv/bin/python bench/forward.py [--no-large]``).
 """
 
 from __future__ import annotations
@@ -94,12 +99,17 @@ def fig2b_paths(spec, repeats: int = 9) -> None:
         wall = [[] for _ in opts]
         cpu = [[] for _ in opts]
         res = [None] * len(opts)
+        split = ([], [], [])                 # the last path's assembly, linear, integrator
         for _ in range(repeats):
             for k in range(len(opts)):
                 w0, c0 = time.perf_counter(), time.process_time()
                 res[k] = run(k)
                 cpu[k].append(time.process_time() - c0)
                 wall[k].append(time.perf_counter() - w0)
+            st = res[-1].stats
+            for lst, key in zip(split, ("time_assembly_s", "time_linear_solve_s",
+                                        "wall_time_s")):
+                lst.append(st[key])
     finally:
         for name, value in saved.items():
             setattr(integrators, name, value)
@@ -119,12 +129,43 @@ def fig2b_paths(spec, repeats: int = 9) -> None:
               f"{st['newton_iterations']:6d} {st['factorizations']:5d}  "
               f"{d_all:.1e} / {d_fin:.1e} mm")
     st = res[-1].stats
+    asm = float(np.median(split[0]))
+    lin = float(np.median(split[1]))
+    tot = float(np.median(split[2]))
     print(f"  now: {med[-1] * 1e3:.1f} ms wall median (min {min(wall[-1]) * 1e3:.1f}), "
           f"{med[-1] / max(st['newton_iterations'], 1) * 1e3:.3f} ms per Newton iteration; "
-          f"assembly {st['time_assembly_s'] * 1e3:.1f} ms, linear solves "
-          f"{st['time_linear_solve_s'] * 1e3:.1f} ms of the last run's "
-          f"{st['wall_time_s'] * 1e3:.1f} ms")
+          f"of the integrator's {tot * 1e3:.1f} ms (medians): element passes "
+          f"{asm * 1e3:.1f}, linear solves {lin * 1e3:.1f}, the rest (Python per step) "
+          f"{(tot - asm - lin) * 1e3:.1f}")
     print(f"  peak memory of this process so far {peak_rss_mb():.0f} MB")
+
+
+def larger_problems() -> None:
+    """The old Newton start against the new on two larger models (sparse path)."""
+    import dataclasses
+
+    from fourdp.design import paths
+    from fourdp.modelfile import build_model, read_model_data
+    cases = [("Fig. 2(b) 61 × 17 (2D)", STUDY, {"mesh.nodes": [61, 17]}),
+             ("gripper 13 × 11 × 5 hex27 (3D)", ROOT / "studies" / "gripper3d_model.toml",
+              {"mesh.nodes": [13, 11, 5]})]
+    print("\nLarger problems (sparse path; only the Newton start differs), one run each")
+    for label, path, values in cases:
+        spec = build_model(paths.with_values(read_model_data(path), values,
+                                             numbers_only=False), path)
+        out = {}
+        for start in ("predictor", "cubic"):
+            o = dataclasses.replace(spec.options, newton_start=start)
+            c0 = time.process_time()
+            r = spec.model.simulate(spec.times, o)
+            out[start] = (time.process_time() - c0, r)
+        (c_old, r_old), (c_new, r_new) = out["predictor"], out["cubic"]
+        st_o, st_n = r_old.stats, r_new.stats
+        print(f"  {label:32s} {st_n['unknowns']:6d} unknowns, {st_n['linear_solver']}: CPU "
+              f"{c_old:.2f} -> {c_new:.2f} s ({c_old / c_new:.2f}×), steps "
+              f"{st_o['steps']} -> {st_n['steps']}, Newton {st_o['newton_iterations']} -> "
+              f"{st_n['newton_iterations']}; final shapes "
+              f"{np.abs(r_new.final - r_old.final).max():.1e} mm apart")
 
 
 def main() -> None:
@@ -139,6 +180,8 @@ def main() -> None:
 
     spec = load_model(STUDY)
     fig2b_paths(spec)
+    if "--no-large" not in sys.argv[1:]:
+        larger_problems()
 
     # time-scaled problem both integrators can run
     scaled_data = paths.with_values(read_model_data(STUDY), {
