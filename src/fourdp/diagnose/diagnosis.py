@@ -23,10 +23,10 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import SolverError, UserError
-from ..plugin_checks import PluginError, material_at
+from ..plugin_checks import PluginError, candidate_parameters, material_at
 from ..modelfile import build_model, read_model_data
 from ..plugins import Plugins, plugin_manager
-from .candidates import Candidate, Fit, ModelContext, fit, nominal_fit
+from .candidates import Candidate, Combination, Fit, ModelContext, fit, nominal_fit
 from .markers import map_markers
 from .ranking import CONVERGED, DISTINGUISH, EVIDENCE, BeforeAfter, DiscretisationCheck, \
     Ranked, combinations, discretisation_check, heldout_check, heldout_split, judge, mesh_check, \
@@ -270,7 +270,16 @@ def diagnose(model_path: str | Path, recording: str | Path | Recording,
     if combine and (best_single is None or not best_single.explains) and \
             (est.significant or any(r.evidence for r in ranking)):
         combos = []
-        for combo, starts in combinations(ranking, nominal, singles.__getitem__):
+        def on_top(a: Fit, b: Fit):
+            """Residual of A's fit with B added at B's own start (None: no solve)."""
+            combo = Combination([singles[a.name], singles[b.name]])
+            values = {f"{a.name}.{k}": v for k, v in a.values.items()} | \
+                {f"{b.name}.{q.name}": q.start for q in candidate_parameters(b.candidate, ctx)}
+            run = sim.run(combo.apply(copy.deepcopy(ctx.data), values, ctx))
+            return None if run is None else obs.residual(run.markers)
+
+        for combo, starts in combinations(ranking, nominal, singles.__getitem__,
+                                          on_top=on_top):
             say(f"fitting {combo.name}")
             fitted = _try_fit(combo, ctx, sim, obs, est.sigma, skipped, starts=starts,
                               budget=budget + 8, scan=0)
@@ -280,6 +289,11 @@ def diagnose(model_path: str | Path, recording: str | Path | Recording,
         score(combos, est, floor)
         fits = fits + combos
         ranking = score(fits, est)
+        pair = next((r for r in ranking if " + " in r.name and _clean(r, tolerance)), None)
+        if pair is not None:
+            fits = _refit_parts(pair, fits, singles, ctx, sim, obs, est.sigma, skipped,
+                                budget, say)
+            ranking = score(fits, est)
     best = _best(ranking, tolerance)
 
     if best is not None and noise is None:
@@ -312,6 +326,25 @@ def diagnose(model_path: str | Path, recording: str | Path | Recording,
     return Diagnosis(rec, ctx, est, nominal, where, disc, ranking, skipped, best, after,
                      verdict, sim.simulations, _time.perf_counter() - t_wall, spec.name, mesh,
                      model_error)
+
+
+def _refit_parts(pair: Ranked, fits: list[Fit], singles: dict, ctx, sim, obs, sigma,
+                 skipped, budget: int, say) -> list[Fit]:
+    """Refit each part of a pair alone, warm-started from the pair's values: a pair may
+    only have found a better optimum of one of its parts (a partner whose own parameter
+    stays at its nominal value), and then that part alone is the explanation. A refit
+    that fits better replaces the part's own fit."""
+    out = list(fits)
+    for part in pair.fit.candidate.parts:
+        mine = {k.split(".", 1)[1]: v for k, v in pair.fit.values.items()
+                if k.split(".", 1)[0] == part.name}
+        say(f"refitting {part.name} alone from {pair.name}")
+        refit = _try_fit(singles[part.name], ctx, sim, obs, sigma, skipped, starts=[mine],
+                         budget=max(budget // 2, 6), scan=0)
+        old = next((f for f in out if f.name == part.name), None)
+        if refit is not None and (old is None or refit.chi2 < old.chi2):
+            out = [refit if f is old else f for f in out] if old is not None else out + [refit]
+    return out
 
 
 def _try_fit(cand, ctx, sim, obs, sigma, skipped, **kw) -> Fit | None:

@@ -166,32 +166,50 @@ def nested(a: Fit, b: Fit) -> bool:
     return pa <= pb or pb <= pa
 
 
-def combinations(ranked: list[Ranked], nominal: Fit, registry_of,
-                 partners: int = 3) -> list[tuple[Candidate, list[dict]]]:
+def combinations(ranked: list[Ranked], nominal: Fit, registry_of, partners: int = 3,
+                 on_top=None) -> list[tuple[Candidate, list[dict]]]:
     """Pairs worth fitting together, each with a warm start from the singles' values.
 
     The best single A is paired with the ``partners`` others whose effect best explains
     what A leaves: B's effect on the markers, δ_B = x_B − x_nominal at its own fit, is
     projected on A's residual r_A; (r_A·δ_B)²/|δ_B|² is the χ² a linear multiple of B's
-    effect would remove. No simulation is needed to choose."""
+    effect would remove. No simulation is needed to choose. Each pair gets three warm
+    starts: both singles' values, and each single's with the other part at its own
+    start."""
     singles = [r for r in ranked if r.delta_bic > 0 and " + " not in r.name]
     if len(singles) < 2:
         return []
     a = singles[0].fit
     r_a = a.residual
     gains = []
+    inert = [r.fit for r in ranked if " + " not in r.name and r.fit is not a and
+             r.delta_bic <= 0 and r.fit.candidate is not None]
     for b in singles[1:]:
         delta = b.fit.residual - nominal.residual          # = −(x_B − x_nominal)
         norm = float(delta @ delta)
         if norm > 0:
             gains.append((float(r_a @ delta) ** 2 / norm, b.fit))
+    if on_top is not None:
+        # a candidate that does nothing alone may act on top of A (a compliant clamp
+        # moves only under a load that A adds): its effect there, δ = r_A − r_{A+B}, at
+        # its own start, costs one simulation each
+        for b in inert:
+            r_ab = on_top(a, b)
+            if r_ab is not None:
+                delta = r_ab - r_a
+                norm = float(delta @ delta)
+                if norm > 0:
+                    gains.append((float(r_a @ delta) ** 2 / norm, b))
     gains.sort(key=lambda g: -g[0])
     pairs = []
     for _, b in gains[:partners]:
         combo = Combination([registry_of(a.name), registry_of(b.name)])
-        start = {f"{a.name}.{k}": v for k, v in a.values.items()} | \
-            {f"{b.name}.{k}": v for k, v in b.values.items()}
-        pairs.append((combo, [start]))
+        start_a = {f"{a.name}.{k}": v for k, v in a.values.items()}
+        start_b = {f"{b.name}.{k}": v for k, v in b.values.items()}
+        # also each single's values with its partner at the partner's own start: a part
+        # whose single fit means nothing alone (a clamp that carries no load until the
+        # other part adds one) must not pin the pair to its meaningless values
+        pairs.append((combo, [start_a | start_b, start_a, start_b]))
     return pairs
 
 
