@@ -58,7 +58,8 @@ def compile_times() -> tuple[float, float]:
 
 
 #: the Fig. 2(b) paths compared in one run, oldest first: each adds one change to the one
-#: before it (SolverOptions fields; the first is the path before issue 14)
+#: before it (SolverOptions fields; the first is the path before issue 14); the last, opt-in
+#: modified Newton on the band engine, is not the default (see integrators)
 #: and fourdp.fe.integrators flags (the band engine's static condensation and modified
 #: Newton)
 PATHS = [
@@ -69,13 +70,13 @@ PATHS = [
      dict(CONDENSE=False, MODIFIED_NEWTON_BAND=False)),
     ("band engine, cubic Newton start", dict(linear_solver="auto", newton_start="cubic"),
      dict(CONDENSE=False, MODIFIED_NEWTON_BAND=False)),
-    ("band engine + condensation in the elements",
+    ("band engine + condensation (default)",
      dict(linear_solver="auto", newton_start="cubic"),
      dict(CONDENSE=True, MODIFIED_NEWTON_BAND=False)),
-    ("band engine + modified Newton (default)", dict(linear_solver="auto",
-                                                     newton_start="cubic"),
+    ("  + modified Newton (opt-in)", dict(linear_solver="auto", newton_start="cubic"),
      dict(CONDENSE=True, MODIFIED_NEWTON_BAND=True)),
 ]
+DEFAULT = 3                                  # the row of the default path
 
 
 def fig2b_paths(spec, repeats: int = 9) -> None:
@@ -99,14 +100,14 @@ def fig2b_paths(spec, repeats: int = 9) -> None:
         wall = [[] for _ in opts]
         cpu = [[] for _ in opts]
         res = [None] * len(opts)
-        split = ([], [], [])                 # the last path's assembly, linear, integrator
+        split = ([], [], [])                 # the default's assembly, linear, integrator
         for _ in range(repeats):
             for k in range(len(opts)):
                 w0, c0 = time.perf_counter(), time.process_time()
                 res[k] = run(k)
                 cpu[k].append(time.process_time() - c0)
                 wall[k].append(time.perf_counter() - w0)
-            st = res[-1].stats
+            st = res[DEFAULT].stats
             for lst, key in zip(split, ("time_assembly_s", "time_linear_solve_s",
                                         "wall_time_s")):
                 lst.append(st[key])
@@ -128,12 +129,13 @@ def fig2b_paths(spec, repeats: int = 9) -> None:
               f"{prev:6.2f} {st['steps']:5d} {st['rejected_error'] + st['rejected_newton']:4d} "
               f"{st['newton_iterations']:6d} {st['factorizations']:5d}  "
               f"{d_all:.1e} / {d_fin:.1e} mm")
-    st = res[-1].stats
+    st = res[DEFAULT].stats
     asm = float(np.median(split[0]))
     lin = float(np.median(split[1]))
     tot = float(np.median(split[2]))
-    print(f"  now: {med[-1] * 1e3:.1f} ms wall median (min {min(wall[-1]) * 1e3:.1f}), "
-          f"{med[-1] / max(st['newton_iterations'], 1) * 1e3:.3f} ms per Newton iteration; "
+    d = DEFAULT
+    print(f"  default: {med[d] * 1e3:.1f} ms wall median (min {min(wall[d]) * 1e3:.1f}), "
+          f"{med[d] / max(st['newton_iterations'], 1) * 1e3:.3f} ms per Newton iteration; "
           f"of the integrator's {tot * 1e3:.1f} ms (medians): element passes "
           f"{asm * 1e3:.1f}, linear solves {lin * 1e3:.1f}, the rest (Python per step) "
           f"{(tot - asm - lin) * 1e3:.1f}")

@@ -296,8 +296,9 @@ def test_step_helpers_are_the_numpy_expressions_bit_for_bit():
 
 @pytest.mark.parametrize("inertia", [False, True])
 def test_modified_newton_on_the_band_engine(monkeypatch, inertia):
-    """A factorisation kept over the iterations of a step while the state stays close to
-    where it was taken: the same steps, fewer factorisations, the final shape within the
+    """(Opt-in, integrators.MODIFIED_NEWTON_BAND.) A factorisation kept over the iterations
+    of a step while the state stays close to where it was taken: the same steps, fewer
+    factorisations, the final shape within the
     Newton tolerance (1e-3 of the step's error scale; measured 0.39 of it quasi-static,
     0.008 with inertia) of full Newton's. Output frames between step ends are interpolated
     on step times that move with where Newton stops: within a few tolerances (1.5)."""
@@ -306,6 +307,7 @@ def test_modified_newton_on_the_band_engine(monkeypatch, inertia):
     if inertia:
         for mat in spec.model.materials:
             mat.density *= 1e6
+    monkeypatch.setattr(integrators, "MODIFIED_NEWTON_BAND", True)      # opt-in
     modified = spec.model.simulate(spec.times, opts)
     monkeypatch.setattr(integrators, "MODIFIED_NEWTON_BAND", False)
     full = spec.model.simulate(spec.times, opts)

@@ -92,8 +92,12 @@ def _band_structure(model, free, order, gmap, condense: bool) -> dict:
 #: the next iterations of a step while the state stays within DU_REUSE of the smallest node
 #: spacing of an element (a strain change of about that) from where it was taken and the
 #: iteration contracts by THETA_REFRESH; Fig. 2(b): 125 factorisations in 168 iterations
-#: instead of 156 in 156, final shape within 4e-9 mm, output frames within 6e-6 mm
-MODIFIED_NEWTON_BAND = True
+#: instead of 156 in 156, final shape within 4e-9 mm, output frames within 6e-6 mm, 1.15×
+#: faster (bench/forward.py). Off by default: a model with a physics term runs on the
+#: sparse path with full Newton, and an inactive term must leave the result as it is to
+#: round-off (tests/diagnose/test_candidates.py: a floor far below the part, 1e-6 mm) —
+#: with modified Newton on one path only the two differ by the Newton tolerance (6.5e-6)
+MODIFIED_NEWTON_BAND = False
 DU_REUSE = 0.02
 
 
