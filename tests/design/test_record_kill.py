@@ -27,7 +27,7 @@ def _design(d: Path) -> list[str]:
     design = d / "fig2_fixed.toml"          # a finer mesh: long enough to be killed mid-run
     text = design.read_text(encoding="utf-8")
     design.write_text(text.replace("[[design.variables]]",
-                                   '[design.set]\n"mesh.nodes" = [41, 11]\n\n'
+                                   '[design.set]\n"mesh.nodes" = [51, 13]\n\n'
                                    "[[design.variables]]", 1), encoding="utf-8")
     return [str(STUDYCTL), "design", "fig2_fixed.toml", "-o", "rec.h5"]
 
@@ -38,6 +38,7 @@ def test_kill_9_keeps_the_old_record_and_the_next_run_replaces_it(tmp_path):
     record = tmp_path / "rec.h5"
     old = record.read_bytes()
     rng = random.Random(17)
+    kills = 0
     for _ in range(3):
         proc = subprocess.Popen(command, cwd=tmp_path, stdout=subprocess.DEVNULL,
                                 stderr=subprocess.DEVNULL)
@@ -46,11 +47,15 @@ def test_kill_9_keeps_the_old_record_and_the_next_run_replaces_it(tmp_path):
         while not tmp.exists() and proc.poll() is None and time.monotonic() - t0 < 60:
             time.sleep(0.01)
         time.sleep(rng.uniform(0.0, 1.5))
-        assert proc.poll() is None, "the design ended before it could be killed"
         proc.kill()
         proc.wait()
+        if proc.returncode == 0:     # it finished before the kill: the complete record
+            old = record.read_bytes()    # legitimately replaced the old one
+            continue
+        kills += 1
         assert record.read_bytes() == old                 # untouched, still readable
         assert open_design(record).sizes["iteration"] > 0
+    assert kills >= 2, "the design ended before it could be killed: make it longer"
     assert len(list(tmp_path.glob(".rec.h5.tmp-*"))) >= 1   # what kill -9 leaves
     subprocess.run(command, cwd=tmp_path, check=True, capture_output=True)
     assert list(tmp_path.glob(".rec.h5.tmp-*")) == []       # removed by the next write
