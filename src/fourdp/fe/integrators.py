@@ -453,18 +453,21 @@ class _Implicit:
         reuse_du = DU_REUSE * self.h_min if self.modified_newton else -1.0
         held = False                          # env holds the LDLᵀ of this step's tangent
         u_held = None
+        element_pass = kernels._element_pass
+        dim_tag, node_tag = (0,) * self.dim, (0,) * g.dNdX.shape[2]
         for it in range(1, self.opt.max_newton + 1):
             t_asm = clock()
             if self.inertia:
                 extra = self.M @ (a0 * (a0 * u + h_u) + h_v)
                 cond = (cond_local, cond_dof, f_ext - extra) + cond[3:]
             fresh = not held
-            kernels.element_pass(U, conn, g.dNdX, g.wdet, st.e4, h_eve, a0, st.lam, st.mu,
-                                 st.tau, st.zz, zz_rate, lam_t, mu_t, f, eve, data, index,
-                                 2 if fresh else 3, cond)
+            # kernels.element_pass without its wrapper (the specialisation tags made once)
+            element_pass(dim_tag, node_tag, U, conn, g.dNdX, g.wdet, st.e4, h_eve, a0,
+                         st.lam, st.mu, st.tau, st.zz, zz_rate, lam_t, mu_t, f, eve, data,
+                         index, 2 if fresh else 3, *cond)
             if self.inertia and fresh:
                 data[mass_pos] += mass_val
-            if fresh:
+            if fresh and self.modified_newton:
                 u_held = u.copy()
             t_sol = clock()
             # a kept factorisation must contract: an update no smaller than the last one is
@@ -492,7 +495,8 @@ class _Implicit:
             # modified Newton (MODIFIED_NEWTON_BAND): keep the factorisation while the
             # state stays within DU_REUSE of the smallest node spacing of where it was
             # taken and the iteration contracts by THETA_REFRESH or better
-            held = theta <= THETA_REFRESH and kernels.max_abs_diff(u, u_held) <= reuse_du
+            held = self.modified_newton and theta <= THETA_REFRESH and \
+                kernels.max_abs_diff(u, u_held) <= reuse_du
             if step <= tol or (it > 1 and theta < 0.5 and theta / (1.0 - theta) * step <= tol):
                 kernels.element_pass(U, conn, g.dNdX, g.wdet, st.e4, h_eve, a0, st.lam,
                                      st.mu, st.tau, st.zz, zz_rate, lam_t, mu_t, f, eve,
