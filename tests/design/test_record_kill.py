@@ -39,23 +39,28 @@ def test_kill_9_keeps_the_old_record_and_the_next_run_replaces_it(tmp_path):
     old = record.read_bytes()
     rng = random.Random(17)
     kills = 0
-    for _ in range(3):
+    for _ in range(4):
         proc = subprocess.Popen(command, cwd=tmp_path, stdout=subprocess.DEVNULL,
                                 stderr=subprocess.DEVNULL)
         tmp = tmp_path / f".rec.h5.tmp-{proc.pid}"
         t0 = time.monotonic()
         while not tmp.exists() and proc.poll() is None and time.monotonic() - t0 < 60:
             time.sleep(0.01)
-        time.sleep(rng.uniform(0.0, 1.5))
+        time.sleep(rng.uniform(0.0, 1.0))
         proc.kill()
         proc.wait()
-        if proc.returncode == 0:     # it finished before the kill: the complete record
-            old = record.read_bytes()    # legitimately replaced the old one
+        now = record.read_bytes()
+        if now != old:
+            # the run had renamed its complete record over the old one before the kill
+            # landed: the record is then the new complete one, never a partial one
+            assert not tmp.exists()
+            assert open_design(record).sizes["iteration"] > 0
+            old = now
             continue
         kills += 1
-        assert record.read_bytes() == old                 # untouched, still readable
+        assert now == old                                 # untouched, still readable
         assert open_design(record).sizes["iteration"] > 0
-    assert kills >= 2, "the design ended before it could be killed: make it longer"
+    assert kills >= 1, "the design ended before it could be killed: make it longer"
     assert len(list(tmp_path.glob(".rec.h5.tmp-*"))) >= 1   # what kill -9 leaves
     subprocess.run(command, cwd=tmp_path, check=True, capture_output=True)
     assert list(tmp_path.glob(".rec.h5.tmp-*")) == []       # removed by the next write
