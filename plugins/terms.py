@@ -29,9 +29,9 @@ cylinder) and 2D self-contact.
     point = [0.0, -5.0]         # mm, a point of the plane
     normal = [0.0, 1.0]         # pointing into the allowed side
     stiffness = 100.0           # N/mm per node in contact
-    # foundation = 50.0         # N/mm³, instead of stiffness (2D): an elastic floor, each
-                                # boundary node k_f × its tributary area ∫N ds × width
-                                # projected on the plane (default nodes: the boundary)
+    # foundation = 50.0         # N/mm³, instead of stiffness (2D): an elastic floor, its
+                                # pressure k_f × depth integrated along the boundary
+                                # edges that face it
 
     [[terms]]
     kind = "rigid_circle"       # a frictionless rigid disc (2D) / cylinder (3D)
@@ -94,6 +94,9 @@ class NodalSprings(Term):
 
     def energy(self, u, t):
         return 0.5 * float(np.sum(self.k * u[self.dofs] ** 2))
+
+    def couplings(self):
+        return self.nodes[:, None]          # each node's own dofs
 
 
 class RigidJaw(Term):
@@ -256,6 +259,9 @@ class RigidJaw(Term):
                 "rotation_rad": np.asarray(th).tolist() if np.ndim(th) else float(th),
                 "force_N": (self.stiffness * np.asarray(tr)).tolist()}
 
+    def couplings(self):
+        return [self.nodes]                 # the jaw ties its nodes together
+
 
 class Buoyancy(Term):
     """The weight of the fluid a fully immersed part displaces, pushing it up: a uniform
@@ -300,6 +306,9 @@ class Buoyancy(Term):
 
     def summary(self, u, t):
         return {"buoyancy_N": self.force.reshape(-1, self.dim).sum(axis=0).tolist()}
+
+    def couplings(self):
+        return []                           # a dead load: no tangent
 
 
 class _Obstacle(Term):
@@ -346,6 +355,9 @@ class _Obstacle(Term):
         g = np.minimum(self.gaps(u), 0.0)
         return 0.5 * float(np.sum(self.k * g * g))
 
+    def couplings(self):
+        return self.nodes[:, None]          # a node's gap depends on its own position
+
     def contact(self, u, t=0.0) -> dict:
         """What the obstacle feels at displacement u: ``force`` (N, the sum of the contact
         forces on the part, so the obstacle carries −force), the same per body
@@ -374,11 +386,12 @@ class RigidPlane(_Obstacle):
     tangent k n nᵀ.
 
     ``foundation`` = k_f (N/mm³, 2D) instead of ``stiffness``: an elastic floor (a
-    Winkler foundation), each node's penalty k_f × its tributary area on the part's
-    boundary projected on the plane (:func:`tributary_areas`: ∫ N_a ds × the model's
-    width over the faces facing the plane — a strip's bottom and top, not its end
-    faces), so a uniform penetration δ of a face is met by the consistent load of the
-    pressure k_f δ whatever the mesh; the nodes default to the boundary's."""
+    Winkler foundation), whose pressure k_f·δ (δ the depth below the plane) acts on the
+    part's boundary where it faces the floor, integrated exactly along the deformed
+    element edges (:func:`foundation_energy`). A uniform penetration of a face is met by
+    the pressure's consistent load on any mesh, and a corner pressed in meets the floor
+    over the wedge it sinks, so the force grows as δ² there: nodal penalties would make
+    a curling strip's tip a point spring whose stiffness depends on the mesh."""
 
     kind = "rigid_plane"
 
@@ -393,6 +406,9 @@ class RigidPlane(_Obstacle):
                               "foundation = ... (N/mm³), one of them")
         k = table.number("stiffness", None, positive=True)
         k_f = table.number("foundation", None, positive=True)
+        if k_f is not None and "nodes" in table:
+            raise table.error("nodes", "is for stiffness; a foundation acts on the whole "
+                              "boundary facing the floor")
         nodes = select_nodes(table, "nodes") if "nodes" in table else None
         table.finish()
         return cls(point, normal, k, nodes, foundation=k_f)
@@ -410,37 +426,76 @@ class RigidPlane(_Obstacle):
         self.point = np.asarray(point, float)
 
     def setup(self, model):
-        if self.foundation is not None and self.nodes is None:
-            if model.mesh.dim != 2:
-                raise UserError("rigid_plane: foundation is implemented in 2D only; give "
-                                "stiffness (N/mm per node) in 3D")
-            self.nodes = np.unique(boundary_segments(model.mesh))
+        if self.foundation is not None and model.mesh.dim != 2:
+            raise UserError("rigid_plane: foundation is implemented in 2D only; give "
+                            "stiffness (N/mm per node) in 3D")
         super().setup(model)
         if self.point.size != self.dim:
             raise UserError(f"point needs {self.dim} coordinates for a {self.dim}D model")
         if self.foundation is not None:
-            if self.dim != 2:
-                raise UserError("rigid_plane: foundation is implemented in 2D only; give "
-                                "stiffness (N/mm per node) in 3D")
-            area = tributary_areas(model.mesh, model.width, self.normal)
-            self.area = area[self.nodes]
-            self.k = self.foundation * self.area
+            self.edges = boundary_edges(model.mesh)
+            self.nodes = np.unique(self.edges)
+            self.width = float(model.width)
 
     def _gap(self, x):
         return plane_gap(x, self.point, self.normal)
 
+    def _edges_below(self, u):
+        """The boundary edges that reach below the plane, and their deformed nodes."""
+        x = self.X + u.reshape(-1, self.dim)
+        xe = x[self.edges]                                             # (ne, m, 2)
+        depth = -(xe - self.point) @ self.normal
+        # a quadratic edge may dip below between nodes: its extremum counts too
+        below = depth.max(axis=1) >= 0        # touching counts: a face resting on the
+                                              # floor keeps a regular tangent
+        if self.edges.shape[1] == 3:
+            d0, d1, d2 = depth.T
+            curv = d0 - 2 * d1 + d2
+            with np.errstate(divide="ignore", invalid="ignore"):
+                xi = np.where(curv < 0, 0.5 * (d0 - d2) / curv, 0.0)
+            peak = d1 + 0.5 * (d2 - d0) * xi + 0.5 * curv * xi ** 2
+            below |= (np.abs(xi) < 1) & (peak > 0)
+        on = np.flatnonzero(below)
+        return on, xe[on]
 
-def tributary_areas(mesh, width: float = 1.0, normal=None) -> np.ndarray:
-    """Each node's share of a 2D part's boundary (mm²): ∫ N_a ds over the boundary edges
-    it lies on, × ``width`` — half the length of a linear edge at each end, and L/6,
-    4L/6, L/6 of a quadratic one (Simpson); zero inside. They sum to the perimeter ×
-    width, and a uniform pressure p on a face is the consistent nodal load p × share.
-    With a unit ``normal``, each edge counts by its (reference) extent across it — its
-    projection on a plane of that normal: a floor's share of the faces that face it
-    (the end faces of a strip lying on the floor count nothing)."""
-    fam = mesh.family
+    def evaluate(self, u, t):
+        if self.foundation is None:
+            return super().evaluate(u, t)
+        R = np.zeros_like(u)
+        on, xe = self._edges_below(u)
+        if on.size == 0:
+            z = np.zeros(0, np.int64)
+            return R, z, z, np.zeros(0)
+        _, g, H = foundation_energy(xe, self.point, self.normal,
+                                    self.foundation * self.width)
+        m = self.edges.shape[1]
+        dofs = (self.edges[on][:, :, None] * self.dim + np.arange(self.dim)).reshape(on.size, -1)
+        np.add.at(R, dofs.ravel(), g.ravel())
+        rows = np.repeat(dofs, m * self.dim, axis=1).ravel()
+        cols = np.tile(dofs, (1, m * self.dim)).ravel()
+        return R, rows, cols, H.ravel()
+
+    def couplings(self):
+        return super().couplings() if self.foundation is None else self.edges
+
+    def energy(self, u, t):
+        if self.foundation is None:
+            return super().energy(u, t)
+        on, xe = self._edges_below(u)
+        if on.size == 0:
+            return 0.0
+        return float(foundation_energy(xe, self.point, self.normal,
+                                       self.foundation * self.width)[0].sum())
+
+
+def boundary_edges(mesh) -> np.ndarray:
+    """A 2D mesh's boundary edges (ne, order + 1), each an element edge's nodes in
+    order along it (vertex, mid-node(s), vertex), oriented with the body on the left
+    (counter-clockwise round the part): a face's outward normal is its tangent turned
+    clockwise."""
     if mesh.dim != 2:
-        raise UserError("tributary areas are implemented in 2D only")
+        raise UserError("boundary edges are implemented in 2D only")
+    fam = mesh.family
     ref = fam.ref_nodes
     c = ref.mean(axis=0)
     rad = np.linalg.norm(ref - c, axis=1)
@@ -452,27 +507,113 @@ def tributary_areas(mesh, width: float = 1.0, normal=None) -> np.ndarray:
     vertex = np.array([fam.simplex or bool(np.all((np.abs(ref[i] - lo) < 1e-9) |
                                                    (np.abs(ref[i] - hi) < 1e-9)))
                        for i in perim])
-    start = int(np.flatnonzero(vertex)[0])
-    perim = np.roll(perim, -start)
+    perim = np.roll(perim, -int(np.flatnonzero(vertex)[0]))
     order = fam.order
     n_edges = perim.size // order
     local = np.array([[perim[(k * order + j) % perim.size] for j in range(order + 1)]
                       for k in range(n_edges)])                       # (edges, order + 1)
     edges = mesh.conn[:, local].reshape(-1, order + 1)                # every element's
+    owner = np.repeat(np.arange(mesh.n_elements), n_edges)
     key = np.sort(edges[:, [0, -1]], axis=1)
     _, inverse, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
-    edges = edges[counts[inverse.ravel()] == 1]                       # on the boundary
+    outer = counts[inverse.ravel()] == 1
+    edges, owner = edges[outer], owner[outer]
+    # counter-clockwise in the reference is so in the part only where det J > 0
     X = mesh.X
-    d = np.diff(X[edges], axis=1)                                     # (edges, order, 2)
-    if normal is not None:
-        n = np.asarray(normal, float) / np.linalg.norm(normal)
-        d = d - (d @ n)[..., None] * n
-    length = np.sum(np.linalg.norm(d, axis=2), axis=1)
-    share = np.array([0.5, 0.5]) if order == 1 else np.array([1.0, 4.0, 1.0]) / 6.0
-    area = np.zeros(mesh.n_nodes)
-    for j in range(order + 1):
-        np.add.at(area, edges[:, j], share[j] * length * width)
-    return area
+    t = X[edges[:, -1]] - X[edges[:, 0]]
+    w = X[mesh.conn].mean(axis=1)[owner] - X[edges[:, 0]]
+    flip = t[:, 0] * w[:, 1] - t[:, 1] * w[:, 0] < 0
+    edges[flip] = edges[flip][:, ::-1]
+    return np.ascontiguousarray(edges, dtype=np.int64)
+
+
+#: 3-point Gauss–Legendre on [−1, 1]: exact for the degree-5 integrand δ² (x_ξ·t) of a
+#: quadratic edge between the points where δ or x_ξ·t change sign
+_GAUSS3 = (np.array([-np.sqrt(0.6), 0.0, np.sqrt(0.6)]), np.array([5.0, 8.0, 5.0]) / 9.0)
+
+
+def _edge_shapes(m: int, xi: np.ndarray):
+    """Lagrange shape functions of an edge of m equally spaced nodes on ξ ∈ [−1, 1] and
+    their ξ-derivatives at points ``xi`` (any shape): (..., m) each."""
+    if m == 2:
+        N = np.stack([(1 - xi) / 2, (1 + xi) / 2], axis=-1)
+        dN = np.stack([np.full_like(xi, -0.5), np.full_like(xi, 0.5)], axis=-1)
+    elif m == 3:
+        N = np.stack([xi * (xi - 1) / 2, 1 - xi ** 2, xi * (xi + 1) / 2], axis=-1)
+        dN = np.stack([xi - 0.5, -2 * xi, xi + 0.5], axis=-1)
+    else:
+        raise UserError("a foundation needs linear or quadratic element edges")
+    return N, dN
+
+
+def _roots_inside(c0, c1, c2):
+    """Real roots of c0 + c1 ξ + c2 ξ² in (−1, 1), edge by edge: (ne, 2), NaN where
+    there is none."""
+    out = np.full((c0.size, 2), np.nan)
+    lin = np.abs(c2) <= 1e-14 * (np.abs(c1) + np.abs(c0) + 1e-300)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        out[lin, 0] = -c0[lin] / c1[lin]
+        q = ~lin
+        disc = c1[q] ** 2 - 4 * c2[q] * c0[q]
+        s = np.sqrt(np.where(disc >= 0, disc, np.nan))
+        out[q, 0] = (-c1[q] - s) / (2 * c2[q])
+        out[q, 1] = (-c1[q] + s) / (2 * c2[q])
+    out[~(np.abs(out) < 1)] = np.nan
+    return out
+
+
+def foundation_energy(xe: np.ndarray, point, normal, modulus: float):
+    """Energy, gradient and Hessian of a Winkler floor on deformed boundary edges.
+
+    E = ½ k Σ_edges ∫ δ₊² (x_ξ·t)₊ dξ, with δ = −(x(ξ) − p)·n the depth below the plane,
+    t = n turned clockwise (so x_ξ·t dξ = −n_out·n ds is the edge's extent over the
+    floor where its outward normal faces it), k the foundation modulus × the model's
+    width. Each edge is cut where δ or x_ξ·t change sign and every piece integrated
+    exactly (3-point Gauss), so E is the continuous floor's energy whatever the mesh.
+
+    ``xe`` (ne, m, 2) the edges' deformed nodes; returns E (ne,), its gradient
+    (ne, m·2) and Hessian (ne, m·2, m·2) in the nodes' coordinates (x₀, y₀, x₁, …).
+    """
+    n = np.asarray(normal, float)
+    t = np.array([n[1], -n[0]])
+    ne, m, _ = xe.shape
+    depth = -(xe - point) @ n                                          # (ne, m) nodal δ
+    along = xe @ t                                                     # (ne, m) x·t
+    # δ(ξ) and s(ξ) = x_ξ·t as polynomials in ξ (Lagrange nodes at −1, 0, 1 or −1, 1)
+    if m == 3:
+        d0, d1, d2 = depth.T
+        cuts_d = _roots_inside(d1, 0.5 * (d2 - d0), 0.5 * (d0 - 2 * d1 + d2))
+        a0, a1, a2 = along.T
+        # s = ½(a2 − a0) + (a0 − 2a1 + a2) ξ
+        cuts_s = _roots_inside(0.5 * (a2 - a0), a0 - 2 * a1 + a2, np.zeros(ne))[:, :1]
+        cuts = np.hstack([cuts_d, cuts_s])
+    else:
+        d0, d1 = depth.T
+        cuts = _roots_inside(0.5 * (d0 + d1), 0.5 * (d1 - d0), np.zeros(ne))[:, :1]
+    ends = np.hstack([np.full((ne, 1), -1.0), cuts, np.full((ne, 1), 1.0)])
+    ends = np.sort(np.where(np.isnan(ends), 1.0, ends), axis=1)        # pieces (ne, P)
+    lo, hi = ends[:, :-1], ends[:, 1:]
+    gx, gw = _GAUSS3
+    half = 0.5 * (hi - lo)                                             # (ne, P)
+    xi = 0.5 * (hi + lo)[..., None] + half[..., None] * gx             # (ne, P, 3)
+    w = (half[..., None] * gw).reshape(ne, -1)                         # (ne, Q)
+    N, dN = _edge_shapes(m, xi.reshape(ne, -1))                        # (ne, Q, m)
+    delta = np.einsum("eqa,ea->eq", N, depth)
+    s = np.einsum("eqa,ea->eq", dN, along)
+    dp, sp = np.maximum(delta, 0.0), np.maximum(s, 0.0)
+    on_d, on_s = (delta >= 0).astype(float), (s > 0).astype(float)
+    E = 0.5 * modulus * np.sum(w * dp ** 2 * sp, axis=1)
+    # ∂δ/∂x_a = −N_a n, ∂s/∂x_a = N'_a t
+    gN = -np.einsum("eq,eqa->eqa", w * dp * sp, N)                     # coefficient of n
+    gT = 0.5 * np.einsum("eq,eqa->eqa", w * dp ** 2 * on_s, dN)        # coefficient of t
+    grad = modulus * (gN.sum(axis=1)[..., None] * n + gT.sum(axis=1)[..., None] * t)
+    NN = np.einsum("eq,eqa,eqb->eab", w * on_d * sp, N, N)
+    ND = np.einsum("eq,eqa,eqb->eab", w * dp * on_s, N, dN)           # N_a N'_b
+    H = modulus * (NN[:, :, None, :, None] * np.outer(n, n)[None, None, :, None, :]
+                   - ND[:, :, None, :, None] * np.outer(n, t)[None, None, :, None, :]
+                   - ND.transpose(0, 2, 1)[:, :, None, :, None]
+                   * np.outer(t, n)[None, None, :, None, :])
+    return E, grad.reshape(ne, m * 2), H.reshape(ne, m * 2, m * 2)
 
 
 class RigidCylinder(_Obstacle):

@@ -502,30 +502,14 @@ def test_buoyancy_is_the_displaced_fluids_weight_and_cancels_gravity_at_equal_de
 
 # --- a floor of given foundation modulus -------------------------------------------------
 
-def test_tributary_areas_sum_to_the_faces_and_the_foundation_sinks_by_pressure_over_modulus():
-    """Tributary areas ∫ N_a ds × width (width 2 mm, quad9: Simpson's L/6, 4L/6, L/6 per
-    edge of length L): the bottom-face nodes' shares sum to L × width, all of them to the
-    perimeter × width; projected on a horizontal floor the end faces count nothing. A
-    stiff block pressed on a soft floor of modulus k_f by its weight sinks by p/k_f (p
-    the weight over L × width) whatever the node count — a per-node stiffness would sink
-    by the node count's inverse."""
-    from fourdp_plugins.terms import tributary_areas
+def test_foundation_sinks_a_flat_face_by_pressure_over_modulus():
+    """A stiff block pressed on a soft floor of modulus k_f by its weight sinks by p/k_f
+    (p the weight over L × width) whatever the node count — a per-node stiffness would
+    sink by the node count's inverse."""
     L, h, w = 8.0, 1.0, 2.0
     for nodes in ((9, 3), (33, 5)):
         mesh = fourdp.strip_mesh(L, [("a", h)], nodes=nodes)
-        area = tributary_areas(mesh, w)
         bottom = mesh.node_set("bottom")
-        bottom = bottom[np.argsort(mesh.X[bottom, 0])]
-        dx = L / (nodes[0] - 1)
-        ell = 2 * h / (nodes[1] - 1)                      # a quadratic element's height
-        inner = area[bottom[1:-1]]
-        assert np.allclose(inner[0::2], 4 / 3 * dx * w) and np.allclose(inner[1::2], 2 / 3 * dx * w)
-        assert inner.sum() + 2 * (dx / 3) * w == pytest.approx(L * w)   # + the corners' bottom
-        assert area[bottom[0]] == pytest.approx((dx / 3 + ell / 6) * w)
-        assert area.sum() == pytest.approx(2 * (L + h) * w)
-        floor = tributary_areas(mesh, w, [0.0, 1.0])
-        assert floor.sum() == pytest.approx(2 * L * w) and floor[bottom].sum() == pytest.approx(L * w)
-        assert floor[bottom[0]] == pytest.approx(dx / 3 * w)
         model = fourdp.Model(mesh, plane="stress", width=w)
         model.set_subregion("a", fourdp.Material("a", E=1e4, nu=0.3, density=1e-6))
         model.fix(mesh.node_set("left_bottom"), [0])
@@ -536,3 +520,27 @@ def test_tributary_areas_sum_to_the_faces_and_the_foundation_sinks_by_pressure_o
         p = 1e-6 * 9810.0 * L * h * w / (L * w)
         sink = -u[bottom, 1].mean()
         assert sink == pytest.approx(p / k_f, rel=2e-3)
+
+
+@pytest.mark.parametrize("nodes", [(3, 3), (5, 5), (17, 17)])
+def test_foundation_meets_a_corner_over_the_wedge_it_sinks(nodes):
+    """A square (2 mm, width 3 mm) turned 30° and its corner pushed δ = 0.1 mm into a
+    floor of modulus k_f: the floor under each face is a wedge of depth δ over δ·cot θ,
+    so the force is ½ k_f w δ² (cot 30° + cot 60°) upward, nothing sideways (the floor
+    has no friction and a sideways shift changes nothing), the energy k_f w δ³ (cot 30°
+    + cot 60°)/6 — on any mesh, the corner node alone carrying it or not."""
+    mesh = fourdp.strip_mesh(2.0, [("a", 2.0)], nodes=nodes)
+    model = fourdp.Model(mesh, plane="stress", width=3.0)
+    model.set_subregion("a", fourdp.Material("a", E=1.0, nu=0.3))
+    k_f, delta, theta = 0.7, 0.1, np.radians(30.0)
+    floor = Plane([0.0, 0.0], [0.0, 1.0], None, foundation=k_f)
+    model.add_term(floor)
+    c, s_ = np.cos(theta), np.sin(theta)
+    x = mesh.X @ np.array([[c, s_], [-s_, c]])           # turned 30° about the corner
+    x[:, 1] -= x[:, 1].min() + delta                     # the lowest corner δ below
+    u = (x - mesh.X).ravel()
+    cot = 1 / np.tan(theta) + np.tan(theta)
+    force = -floor.evaluate(u, 0.0)[0].reshape(-1, 2).sum(axis=0)
+    assert force[1] == pytest.approx(0.5 * k_f * 3.0 * delta ** 2 * cot, rel=1e-10)
+    assert abs(force[0]) < 1e-12 * force[1]
+    assert floor.energy(u, 0.0) == pytest.approx(k_f * 3.0 * delta ** 3 * cot / 6, rel=1e-10)

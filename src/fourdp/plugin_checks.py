@@ -259,6 +259,31 @@ def term_evaluate(term, u, t: float, ndof: int):
     return r, i, j, v
 
 
+def term_couplings(term, n_nodes: int):
+    """``term.couplings()`` checked: None, or a list of 1-D integer node arrays with
+    indices in [0, n_nodes)."""
+    call = "couplings()"
+    try:
+        out = term.couplings()
+    except (UserError, SolverError):
+        raise
+    except Exception as exc:
+        raise _raised(term, call, exc, "couplings") from exc
+    if out is None:
+        return None
+    groups = []
+    for g in out:
+        a = np.asarray(g)
+        if a.ndim != 1 or (a.size and a.dtype.kind not in "iu"):
+            raise error(term, call, f"returned a group {_show(a)}; each group must be a "
+                        "1-D array of integer node indices", "couplings")
+        if a.size and (int(a.min()) < 0 or int(a.max()) >= n_nodes):
+            raise error(term, call, f"returned nodes from {int(a.min())} to {int(a.max())}; "
+                        f"node indices must be in [0, {n_nodes})", "couplings")
+        groups.append(a.astype(np.int64))
+    return groups
+
+
 # -- metrics --------------------------------------------------------------------------------
 
 def metric_call(metric, method: str, positions, model, times=None, rows: int | None = None):

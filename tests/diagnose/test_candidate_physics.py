@@ -3,7 +3,7 @@ another path: diffusion-limited swelling against the classical uptake formula an
 finite-volume solve of the diffusion equation; gravity with buoyancy against the
 Timoshenko cantilever; the compliant clamp against a bed of single-node springs and
 its jaw against equilibrium; two-mode kinetics against its closed form; the floor's
-tributary areas against the face's length."""
+foundation against the pressure it carries on a face let into it."""
 
 from __future__ import annotations
 
@@ -341,11 +341,10 @@ def test_two_mode_kinetics_with_both_time_constants_free():
 
 # --- the floor -----------------------------------------------------------------------------
 
-def test_floor_stiffness_is_a_foundation_modulus_over_tributary_areas():
-    """The floor candidate writes a foundation modulus (N/mm³); the plane term gives each
-    boundary node k_f × its tributary area (∫ N_a ds × width: quad9 bottom nodes 2/3 and
-    4/3 of the node spacing, alternately), the bottom face's shares summing to L × width
-    (30 mm² here), so the floor's pressure per mm of penetration is k_f on any mesh."""
+def test_floor_stiffness_is_a_foundation_modulus():
+    """The floor candidate writes a foundation modulus (N/mm³): the strip (30 mm long,
+    width from the model) let down 0.1 mm into the floor flat feels k_f × 0.1 mm × its
+    bottom's area upward on any mesh — the floor's pressure per mm of penetration is k_f."""
     data = read_model_data(MODEL)
     for nodes in ([11, 5], [21, 9]):
         data["mesh"]["nodes"] = nodes
@@ -355,14 +354,10 @@ def test_floor_stiffness_is_a_foundation_modulus_over_tributary_areas():
         assert stiff.name == "stiffness" and stiff.unit == "N/mm³" and stiff.log
         assert stiff.upper / stiff.lower == pytest.approx(1e6)
         out = floor.apply(copy.deepcopy(data), {"offset": 2.0, "stiffness": 0.5}, ctx)
-        term = next(t for t in build_model(out, MODEL, PLUGINS).model.terms
-                    if t.kind == "rigid_plane")
-        X = ctx.model.mesh.X[term.nodes]
-        bottom = np.abs(X[:, 1]) < 1e-9
-        dx = 30.0 / (nodes[0] - 1)
-        ends = (X[:, 0] < 1e-9) | (X[:, 0] > 30.0 - 1e-9)
-        share = term.area[bottom & ~ends].sum() + 2 * dx / 3
-        assert share == pytest.approx(30.0)
-        inner = bottom & ~ends
-        assert np.allclose(sorted(set(np.round(term.k[inner] / (0.5 * dx), 9))), [2 / 3, 4 / 3])
+        model = build_model(out, MODEL, PLUGINS).model
+        term = next(t for t in model.terms if t.kind == "rigid_plane")
+        u = np.zeros(model.mesh.n_dofs)
+        u[1::2] = -2.1
+        force = -term.evaluate(u, 0.0)[0].reshape(-1, 2).sum(axis=0)
+        assert force[1] == pytest.approx(0.5 * 0.1 * 30.0 * model.width, rel=1e-10)
         assert term.point[1] == -2.0

@@ -1,15 +1,15 @@
 """Each new or widened candidate recovers its parameters from a truth made along another
 code path: bench/independent_truth.py (a hex27 plane-strain slab, each effect from its
 physics — a stiff block glued to the clamped face on springs, a Crank–Nicolson
-diffusion, two-mode strain tables, buoyant weight, a floor of per-node penalties over
-Simpson areas; parameters drawn at random, not tuned to the candidates).
+diffusion, two-mode strain tables, buoyant weight, a Winkler floor integrated along the
+polyline of the slab's boundary nodes; parameters drawn at random, not tuned to the
+candidates).
 
 The truths are the benchmark's quick ones (the 11 × 5 nominal refined 3×: 31 × 13 × 3
 hex27 nodes, 13 frames over the hour's transient, the drawn noise); the candidates are
 fitted with :func:`fourdp.diagnose.candidates.fit` on the same strip meshed 31 × 9 in
 quad9 — fine enough that its own discretisation error stays below the noise (the 11 × 5
-mesh's is several σ, larger than some effects). Tolerances: 10% of the truth, or two
-standard errors where the data constrain a parameter less (the floor's modulus); the
+mesh's is several σ, larger than some effects). Tolerances: 10% of the truth; the
 buoyancy of a fluid 5% as dense as the gel is stated as the net weight it leaves."""
 
 from __future__ import annotations
@@ -135,13 +135,12 @@ def test_gravity_recovers_the_fluid_density(fitted):
 
 def test_rigid_plane_recovers_a_soft_floor(fitted):
     """A floor 4.1 mm below, a foundation of 0.028 N/mm³ (in the truth the foundation's
-    pressure integrated exactly along the bottom boundary's segments; here nodal
-    penalties over the nodes' shares): the offset within 2% (0.08 mm, a twelfth of the
-    node spacing: where the tip corner meets the floor, a continuous contact patch and a
-    nodal one differ), the modulus within 10% or two standard errors."""
+    pressure integrated along the polyline through the slab's boundary nodes, 3× finer;
+    here along the quad9 edges, cut where they cross the floor): the offset within 0.5%,
+    the modulus within 10% (its standard error here is ~40%: the tip corner's wedge is
+    what the floor's modulus shows in, over a few frames)."""
     case, f, r0 = fitted("compliant_floor", 1)
     assert r0 > 10 * case.noise
-    assert _close(f.values["offset"], case.params["offset"], 0.02)
-    k, dk = f.values["stiffness"], f.errors["stiffness"]
-    assert abs(k - case.params["stiffness"]) < max(0.1 * case.params["stiffness"], 2 * dk)
+    assert _close(f.values["offset"], case.params["offset"], 0.005)
+    assert _close(f.values["stiffness"], case.params["stiffness"], 0.10)
     assert f.rms < 1.2 * case.noise

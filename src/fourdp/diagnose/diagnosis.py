@@ -263,8 +263,9 @@ def diagnose(model_path: str | Path, recording: str | Path | Recording,
     if combine and refine and best_single is not None and not best_single.explains:
         # discretisation before physics: a single explanation that reaches the noise once
         # refitted on a refined mesh needs no partner (the partner would fit mesh error)
-        say(f"refitting {best_single.name} on a refined mesh")
-        mesh, mesh_of = mesh_check(best_single.fit, ctx, sim, obs, est.sigma), best_single.name
+        say(f"checking {best_single.name}'s own mesh convergence, refitting")
+        mesh = mesh_check(best_single.fit, ctx, sim, obs, est, correct=mesh_correction)
+        mesh_of = best_single.name
         if mesh is not None and mesh["rms_mm"] <= MESH_TO_NOISE * tolerance:
             combine = False
     if combine and (best_single is None or not best_single.explains) and \
@@ -313,8 +314,8 @@ def diagnose(model_path: str | Path, recording: str | Path | Recording,
             tolerance = float(np.hypot(est.sigma, model_error))
             best = _best(ranking, tolerance)
     if best is not None and refine and mesh_of != best.name:
-        say(f"refitting {best.name} on a refined mesh")
-        mesh = mesh_check(best.fit, ctx, sim, obs, est.sigma)
+        say(f"checking {best.name}'s own mesh convergence, refitting")
+        mesh = mesh_check(best.fit, ctx, sim, obs, est, correct=mesh_correction)
     elif best is None:
         mesh = None
     verdict = _verdict(best, ranking, nominal, est, disc, ctx, sim, mesh, model_error)

@@ -328,23 +328,30 @@ def discretisation_check(ctx: ModelContext, simulator: Simulator, rec: Recording
     the 4× mesh is affordable (:data:`FINE_LIMIT` nodes); then say whether the residual
     shrinks with refinement. The levels also give the converged reference that every
     later simulation is corrected towards (:attr:`DiscretisationCheck.reference`)."""
-    nx, ny = ctx.data["mesh"]["nodes"][:2]
-    affordable = math.prod(4 * (n - 1) + 1 for n in ctx.data["mesh"]["nodes"]) <= FINE_LIMIT
+    check = _refine_levels(ctx.data, nominal.simulated, simulator, noise.sigma, levels)
+    check.assess(rec, obs, noise)
+    return check
+
+
+def _refine_levels(data: dict, first, simulator: Simulator, sigma: float,
+                   levels: int | None = None, corrected: bool = True) -> DiscretisationCheck:
+    """The model of ``data`` (its run on its own mesh: ``first``) refined 2× and, while
+    the markers still move by more than :data:`CONVERGED` σ and it is affordable, 4×."""
+    affordable = math.prod(4 * (n - 1) + 1 for n in data["mesh"]["nodes"]) <= FINE_LIMIT
     n_levels = levels or (3 if affordable else 2)
     factors = [1, 2, 4][:max(2, min(n_levels, 3))]
-    check = DiscretisationCheck([list(ctx.data["mesh"]["nodes"])], [nominal.simulated])
+    check = DiscretisationCheck([list(data["mesh"]["nodes"])], [first])
     for f in factors[1:]:
         if len(check.simulated) >= 2 and levels is None and \
                 rms(check.simulated[-1].markers - check.simulated[-2].markers) \
-                <= CONVERGED * noise.sigma:
+                <= CONVERGED * sigma:
             break                 # already converged relative to the noise
-        data_f = refined(ctx.data, f)
-        sim = simulator.run(data_f)
+        data_f = refined(data, f)
+        sim = simulator.run(data_f, corrected=corrected)
         if sim is None:
             break
         check.nodes.append(list(data_f["mesh"]["nodes"]))
         check.simulated.append(sim)
-    check.assess(rec, obs, noise)
     return check
 
 
@@ -377,31 +384,76 @@ def _discretisation_verdict(check: DiscretisationCheck, noise: NoiseEstimate, n:
 
 # --- is the fitted explanation converged in the mesh? -----------------------------------
 
-def mesh_check(best: Fit, ctx: ModelContext, simulator: Simulator, obs: Observations,
-               sigma: float, budget: int = 10) -> dict | None:
-    """Refit the best explanation on the mesh refined 2× (warm start: its values).
+#: defect-correction rounds of the explanation's own mesh check: each re-simulates it at
+#: the latest values on the refined meshes and refits; they stop once the values hold
+#: (within half a standard error or 2%)
+OWN_CORRECTION_ROUNDS = 3
 
-    A missing effect can change how fine a mesh the model needs (a compliant clamp lets
-    the clamped region bend), so the nominal model's discretisation check does not
-    cover the fitted one. The fitted values on both meshes say whether the parameters
-    are converged: ``converged`` when every value moved by less than max(2σ, 2%).
-    None when the refined model does not solve."""
-    fine = refined(ctx.data, 2)
-    spec = build_model(fine, ctx.source, ctx.plugins)
-    ctx2 = ModelContext(fine, ctx.source, spec, ctx.plugins, ctx.active, ctx.t_start,
-                        ctx.t_end, ctx.recording)
-    refit = fit(best.candidate, ctx2, simulator, obs, sigma, starts=[best.values],
-                budget=budget, scan=0)
+
+def mesh_check(best: Fit, ctx: ModelContext, simulator: Simulator, obs: Observations,
+               noise: NoiseEstimate, budget: int = 10, correct: bool = True) -> dict | None:
+    """Solution verification of the fitted explanation, then a refit that trusts it.
+
+    A missing effect changes how fine a mesh the model needs (a floor that holds the
+    curling tip leaves the strip a third of the free strip's discretisation error; a
+    compliant clamp lets the clamped region bend), so the nominal model's correction is
+    only a first estimate of the explanation's own. With ``correct`` (the default
+    diagnosis) the explanation at its fitted values is simulated on its mesh refined 2×
+    and 4× (as the nominal was, uncorrected), and refitted on the nominal mesh corrected
+    by its own error towards their Richardson limit (a defect-correction iteration, warm
+    start). Without (``--no-mesh-correction``: the mesh is taken as it is) it is refitted
+    on the mesh refined 2×. ``converged`` when every value moved by less than
+    max(2 standard errors, 2%). None when a model does not solve."""
+    if correct:
+        refit, values, sims = best, best.values, 0
+        for _ in range(OWN_CORRECTION_ROUNDS):
+            fitted = best.candidate.apply(copy.deepcopy(ctx.data), values, ctx)
+            first = simulator.run(fitted, corrected=False)
+            if first is None:
+                return None
+            check = _refine_levels(fitted, first, simulator, noise.sigma, corrected=False)
+            check.assess(ctx.recording, obs, noise)
+            if check.reference is None:
+                return None
+            state = simulator.correction_state()
+            simulator.correct_towards(check.reference, fitted, check.corrections())
+            try:
+                refit = fit(best.candidate, ctx, simulator, obs, noise.sigma, starts=[values],
+                            budget=budget, scan=0)
+            finally:
+                simulator.restore(state)
+            sims += refit.simulations + len(check.simulated)
+            if refit.simulated is None or _within(refit.values, values, refit.errors):
+                break
+            values = refit.values
+        refit.simulations = sims
+        nodes = list(ctx.data["mesh"]["nodes"])
+        how = {"levels": check.nodes, "own_error_mm": check.own_error,
+               "method": "own mesh correction"}
+    else:
+        fine = refined(ctx.data, 2)
+        spec = build_model(fine, ctx.source, ctx.plugins)
+        ctx2 = ModelContext(fine, ctx.source, spec, ctx.plugins, ctx.active, ctx.t_start,
+                            ctx.t_end, ctx.recording)
+        refit = fit(best.candidate, ctx2, simulator, obs, noise.sigma, starts=[best.values],
+                    budget=budget, scan=0)
+        nodes = list(fine["mesh"]["nodes"])
+        how = {"method": "refined mesh"}
     if refit.simulated is None:
         return None
-    moved = {}
-    for k, v in best.values.items():
-        tol = max(2.0 * best.errors.get(k, 0.0) if np.isfinite(best.errors.get(k, np.inf))
-                  else 0.0, 0.02 * abs(v), 1e-12)
-        moved[k] = abs(refit.values[k] - v) <= tol
-    return {"nodes": list(fine["mesh"]["nodes"]), "values": refit.values,
-            "errors": refit.errors, "rms_mm": refit.rms, "simulations": refit.simulations,
-            "converged": bool(all(moved.values()))}
+    return {"nodes": nodes, "values": refit.values, "errors": refit.errors,
+            "rms_mm": refit.rms, "simulations": refit.simulations,
+            "converged": _within(refit.values, best.values, best.errors, 2.0)} | how
+
+
+def _within(values: dict, old: dict, errors: dict, spread: float = 0.5) -> bool:
+    """Every value within max(``spread`` standard errors, 2%) of ``old``."""
+    for k, v in old.items():
+        e = errors.get(k, 0.0)
+        tol = max(spread * e if np.isfinite(e) else 0.0, 0.02 * abs(v), 1e-12)
+        if abs(values[k] - v) > tol:
+            return False
+    return True
 
 
 class BeforeAfter:

@@ -155,12 +155,19 @@ def markdown(d, figures: list[str] = ()) -> str:
     if d.mesh is not None and d.best is not None:
         f, m = d.best.fit, d.mesh
         nodes = d.ctx.data["mesh"]["nodes"]
+        if m.get("method") == "own mesh correction":
+            levels = " → ".join(f"{a} × {b}" for a, b, *_ in m["levels"])
+            how = (f"{d.best.name} at its fitted values simulated on {levels} nodes (its own "
+                   f"error on the nominal mesh ≈ {m['own_error_mm']:.3g} mm), then refitted on "
+                   f"the nominal mesh corrected by that error (warm start)")
+            column = "own correction"
+        else:
+            how = f"{d.best.name} refitted on {m['nodes'][0]} × {m['nodes'][1]} nodes (warm start)"
+            column = f"{m['nodes'][0]} × {m['nodes'][1]}"
         lines += ["## Is the fitted explanation converged in the mesh?", "",
-                  f"{d.best.name} refitted on {m['nodes'][0]} × {m['nodes'][1]} nodes (warm "
-                  f"start): {'converged' if m['converged'] else '**not converged**'} (every "
-                  f"value within max(2σ, 2%)).", "",
-                  _table(["parameter", f"{nodes[0]} × {nodes[1]}",
-                          f"{m['nodes'][0]} × {m['nodes'][1]}"],
+                  f"{how}: {'converged' if m['converged'] else '**not converged**'} (every "
+                  f"value within max(2σ, 2%) of the first fit).", "",
+                  _table(["parameter", f"{nodes[0]} × {nodes[1]}", column],
                          [[k, f"{v:.4g} ± {_f(f.errors.get(k), 2)}",
                            f"{m['values'][k]:.4g} ± {_f(m['errors'].get(k), 2)}"]
                           for k, v in f.values.items()]

@@ -109,17 +109,21 @@ class Simulator:
             return None
         key = mesh_key(model.mesh)
         if key not in self.corrections:
-            own = _copy_mesh(self.nominal_data, data)
-            reference, self.reference = self.reference, None    # the raw nominal run
-            try:
-                sim = self.run(own)
-            finally:
-                self.reference = reference
-            self.corrections[key] = (np.zeros_like(reference) if sim is None
-                                     else reference - sim.markers)
+            sim = self.run(_copy_mesh(self.nominal_data, data), corrected=False)
+            self.corrections[key] = (np.zeros_like(self.reference) if sim is None
+                                     else self.reference - sim.markers)
         return self.corrections[key]
 
-    def run(self, data) -> Simulated | None:
+    def correction_state(self) -> tuple:
+        """What :meth:`correct_towards` set, to put back with :meth:`restore`."""
+        return self.reference, self.nominal_data, self.corrections
+
+    def restore(self, state: tuple) -> None:
+        self.reference, self.nominal_data, self.corrections = state
+
+    def run(self, data, corrected: bool = True) -> Simulated | None:
+        """The model of ``data`` at the recording's frames; ``corrected`` False: without
+        the defect correction (the mesh's raw result)."""
         spec = self.build(data)
         model = spec.model
         mmap = self.marker_map(model.mesh)
@@ -137,7 +141,7 @@ class Simulator:
         if self.progress is not None:
             self.progress(self.simulations)
         markers = mmap.positions(nodal)
-        correction = self.correction(data, model)
+        correction = self.correction(data, model) if corrected else None
         if correction is not None:
             markers = markers + correction
         return Simulated(markers, mmap.tangents(nodal, model.mesh.X), nodal, model,

@@ -5,8 +5,9 @@ Two integrators see the same model:
 ``implicit`` (default)
     Variable-step BDF2 (BDF1 on the first step) with Newton on the consistent tangent and
     a sparse LU of the bordered system [[K, A], [Aᵀ, 0]]; small systems without ties or
-    terms run on the band engine instead (residual and tangent in one serial pass, written
-    straight into the envelope of an LDLᵀ: :func:`band_engine_fits`). Quasi-static (viscosity only,
+    with terms that declare their couplings run on the band engine instead (residual and
+    tangent in one serial pass, written straight into the envelope of an LDLᵀ:
+    :func:`band_engine_fits`). Quasi-static (viscosity only,
     the part follows its stimulus) or dynamic (``inertia``: the same difference formula
     applied to velocity, with the paper's lumped mass, so that both integrators solve the
     same semi-discrete equations). Large 3D systems keep a factorisation over iterations
@@ -33,6 +34,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 from scipy.integrate import RK23
 
+from .. import plugin_checks
 from ..errors import SolverError, UserError
 from ..results import Result
 from . import kernels, linsolve
@@ -51,11 +53,45 @@ BAND_ENGINE = True
 CONDENSE = True
 
 
-def _band_structure(model, free, order, gmap, condense: bool) -> dict:
+def term_couplings(model) -> list[np.ndarray] | None:
+    """The node groups the model's terms couple (:meth:`fourdp.fe.terms.Term.couplings`),
+    or None when a term does not declare them (the model keeps the sparse path)."""
+    groups = []
+    for term in model.terms:
+        found = plugin_checks.term_couplings(term, model.mesh.n_nodes)
+        if found is None:
+            return None
+        groups.extend(g for g in found if g.size)
+    return groups
+
+
+def _group_dofs(groups: list[np.ndarray], dim: int, width: int) -> np.ndarray:
+    """The coupled groups' dofs as rows padded with −1 to at least ``width``: what the
+    numbering and the envelope see as extra elements."""
+    size = max([width] + [g.size * dim for g in groups])
+    out = np.full((len(groups), size), -1, np.int64)
+    for k, g in enumerate(groups):
+        out[k, :g.size * dim] = (g[:, None] * dim + np.arange(dim)).ravel()
+    return out
+
+
+def _with_groups(edofs: np.ndarray, group_dofs: np.ndarray) -> np.ndarray:
+    """Element dofs and coupled groups' dofs in one padded array (−1: none)."""
+    if not group_dofs.shape[0]:
+        return edofs
+    width = max(edofs.shape[1], group_dofs.shape[1])
+    out = np.full((edofs.shape[0] + group_dofs.shape[0], width), -1, np.int64)
+    out[:edofs.shape[0], :edofs.shape[1]] = edofs
+    out[edofs.shape[0]:, :group_dofs.shape[1]] = group_dofs
+    return out
+
+
+def _band_structure(model, free, order, gmap, condense: bool, group_dofs) -> dict:
     """The band engine's fixed structure for one model and set of free dofs: which free
     dofs stay in the envelope (``kept``, at rows ``kept_rows`` — their order in the full
-    numbering), which are condensed in their element, and the envelope of the kept system
-    with each element's entry positions."""
+    numbering), which are condensed in their element, the envelope of the kept system
+    (widened to the terms' coupled groups ``group_dofs``) with each element's entry
+    positions, and every dof's kept row (``term_rows``: −1 eliminated, −2 condensed)."""
     conn, dim = model.mesh.conn, model.mesh.dim
     nel, nen = conn.shape
     ed = gmap[model.edofs]                         # dof → row of the full numbering
@@ -63,13 +99,19 @@ def _band_structure(model, free, order, gmap, condense: bool) -> dict:
     condensed = np.zeros(nf, bool)                 # by row of the full numbering
     if condense:
         alone = np.bincount(conn.ravel(), minlength=model.mesh.n_nodes) == 1
+        coupled = np.unique(group_dofs[group_dofs >= 0] // dim)
+        alone[coupled] = False                     # a term's tangent reaches them
         private = alone[np.repeat(conn, dim, axis=1)] & (ed >= 0)
         condensed[ed[private]] = True
     rank = np.cumsum(~condensed) - 1               # full row → kept row
     ed_kept = np.where((ed >= 0) & ~condensed[np.maximum(ed, 0)], rank[np.maximum(ed, 0)], -1)
     n_kept = int(np.sum(~condensed))
-    envelope = linsolve.Envelope.of_elements(ed_kept, n_kept)
+    gd = gmap[np.maximum(group_dofs, 0)]
+    gd_kept = np.where((group_dofs >= 0) & (gd >= 0), rank[np.maximum(gd, 0)], -1)
+    envelope = linsolve.Envelope.of_elements(_with_groups(ed_kept, gd_kept), n_kept)
     kept_k = np.flatnonzero(~condensed[order])     # free index k of the kept dofs
+    term_rows = np.full(model.mesh.n_dofs, -1, np.int64)
+    term_rows[free] = np.where(condensed[order], -2, rank[order])
     cmax = int(private.sum(axis=1).max()) if condense and private.any() else 0
     cond_local = np.full((nel, cmax), -1, np.int64)
     cond_dof = np.full((nel, cmax), -1, np.int64)
@@ -85,6 +127,7 @@ def _band_structure(model, free, order, gmap, condense: bool) -> dict:
     return dict(order=order, envelope=envelope, index=envelope.element_index(ed_kept),
                 h_min=float(gaps.min()),
                 kept=free[kept_k], kept_k=kept_k, kept_rows=rank[order[kept_k]],
+                term_rows=term_rows,
                 cond=(cond_local, cond_dof, ed_kept if cmax else np.zeros((0, 0), np.int64)))
 
 
@@ -101,11 +144,12 @@ MODIFIED_NEWTON_BAND = False
 DU_REUSE = 0.02
 
 
-def band_engine_fits(model, n: int, ncon: int) -> bool:
+def band_engine_fits(model, n: int, ncon: int, couplings) -> bool:
     """Whether ``auto`` runs this system on the band engine: small (where ``auto``'s sparse
-    strategy would be ``superlu_rcm``), no ties (a bordered matrix needs pivoting) and no
-    physics terms (their tangent triplets may be unsymmetric or fall outside the band)."""
-    return BAND_ENGINE and not ncon and not model.terms and \
+    strategy would be ``superlu_rcm``), no ties (a bordered matrix needs pivoting) and
+    physics terms only that declare their ``couplings`` (:func:`term_couplings`: symmetric
+    tangents whose groups the envelope is widened to hold)."""
+    return BAND_ENGINE and not ncon and couplings is not None and \
         linsolve.choose(n, model.mesh.dim) == "superlu_rcm"
 
 
@@ -214,24 +258,30 @@ class _Implicit:
         # modified Newton on the band engine only when auto chose it: a named strategy runs
         # the full Newton iteration, whose result does not depend on the strategy
         self.modified_newton = False
-        if name == "auto" and band_engine_fits(model, n, self.ncon):
+        couplings = term_couplings(model) if model.terms else []
+        if name == "auto" and band_engine_fits(model, n, self.ncon, couplings):
             name = "band"
             self.modified_newton = MODIFIED_NEWTON_BAND
         self.linear = linsolve.make(name, n, self.dim, bordered=bool(self.ncon))
         # the band engine: residual and tangent in one serial pass, straight into the
-        # envelope of an LDLᵀ (no ties, no terms: a symmetric matrix of the elements alone)
+        # envelope of an LDLᵀ (no ties; terms with declared couplings: a symmetric matrix
+        # of the elements and the terms' groups)
         self.engine = "band" if isinstance(self.linear, linsolve.BandLDLT) and \
-            not self.ncon and not model.terms else "sparse"
-        band_key = ("band engine", self.free.tobytes(), CONDENSE)
+            not self.ncon and couplings is not None else "sparse"
+        group_dofs = _group_dofs(couplings or [], self.dim, model.edofs.shape[1]) \
+            if self.engine == "band" else np.zeros((0, 0), np.int64)
+        band_key = ("band engine", self.free.tobytes(), CONDENSE, group_dofs.tobytes())
+        edofs = _with_groups(model.edofs, group_dofs)
+        ed_num = np.where(edofs >= 0, gmap[np.maximum(edofs, 0)], -1)
         if self.engine == "band" and band_key in model._cache:
             order = model._cache[band_key]["order"]   # a rerun of the same model
         elif self.ncon:
             order = None
         elif getattr(self.linear, "uses_points", False):
-            order = self.linear.numbering(gmap[model.edofs], self.free.size,
+            order = self.linear.numbering(ed_num, self.free.size,
                                           points=model.mesh.X[self.free // self.dim])
         else:
-            order = self.linear.numbering(gmap[model.edofs], self.free.size)
+            order = self.linear.numbering(ed_num, self.free.size)
         self.order = np.arange(self.free.size) if order is None else order
         gmap[self.free] = self.order                  # free dof k → row order[k]
         self.gmap = gmap                              # dof → solver row (−1: eliminated)
@@ -239,8 +289,9 @@ class _Implicit:
         if self.engine == "band":                     # the CSC pattern only when asked for
             if band_key not in model._cache:
                 model._cache[band_key] = _band_structure(model, self.free, self.order,
-                                                         gmap, CONDENSE)
+                                                         gmap, CONDENSE, group_dofs)
             b = model._cache[band_key]
+            self.term_rows = b["term_rows"]
             self.envelope, self.env_index = b["envelope"], b["index"]
             self.kept, self.kept_k, self.kept_rows = b["kept"], b["kept_k"], b["kept_rows"]
             self.cond = b["cond"]                     # (cond_local, cond_dof, local_row)
@@ -427,7 +478,7 @@ class _Implicit:
         f_ext = m.external_force(t)
         u = hist.get("u_start", hist["u_pred"]).copy()
         u[self.p_dofs] = self.prescribed.rhs(t) if self.p_values is None else self.p_values
-        extra = np.zeros(0)
+        no_extra = extra = np.zeros(0)
         corr, Xc, yc, du_c = self.cond_work
         cond_local, cond_dof, local_row = self.cond
         b_ext, cdiag = f_ext, np.zeros(0) if not cond_local.shape[1] else \
@@ -455,10 +506,14 @@ class _Implicit:
         u_held = None
         element_pass = kernels._element_pass
         dim_tag, node_tag = (0,) * self.dim, (0,) * g.dNdX.shape[2]
+        terms = m.terms
         for it in range(1, self.opt.max_newton + 1):
             t_asm = clock()
-            if self.inertia:
-                extra = self.M @ (a0 * (a0 * u + h_u) + h_v)
+            extra = self.M @ (a0 * (a0 * u + h_u) + h_v) if self.inertia else no_extra
+            if terms:
+                Rt, ti, tj, tv = m.term_residual(u, t)
+                extra = extra + Rt if extra.size else Rt
+            if self.inertia or terms:
                 cond = (cond_local, cond_dof, f_ext - extra) + cond[3:]
             fresh = not held
             # kernels.element_pass without its wrapper (the specialisation tags made once)
@@ -467,6 +522,8 @@ class _Implicit:
                          index, 2 if fresh else 3, *cond)
             if self.inertia and fresh:
                 data[mass_pos] += mass_val
+            if terms and fresh:
+                self._add_term_tangent(data, ti, tj, tv)
             if fresh and self.modified_newton:
                 u_held = u.copy()
             t_sol = clock()
@@ -509,9 +566,25 @@ class _Implicit:
                     S = m.stress(st, E, a0 * (E - st.e4[:, None]) + h_eve, zz_rate)
                     mass = (self.mass_map[0], self.mass_map[1] * a0 * a0) \
                         if self.inertia else None
-                    self.tangent = self._tangent(F, S, lam_t, mu_t, mass, None)
+                    self.tangent = self._tangent(F, S, lam_t, mu_t, mass,
+                                                 m.term_residual(u, t)[1:] if terms else None)
                 return u, hist["lam"].copy(), eve, st.zz.copy(), v, reaction, it
         return None
+
+    def _add_term_tangent(self, data, rows, cols, vals):
+        """Add the terms' tangent triplets (global dofs, symmetric) to the envelope's lower
+        triangle; a term whose triplets leave the groups it declared is a plugin bug."""
+        r, c = self.term_rows[rows], self.term_rows[cols]
+        env = self.envelope
+        lower = (r >= c) & (c >= 0)
+        r, c, v = r[lower], c[lower], vals[lower]
+        outside = c < env.first[r]
+        if np.any(((self.term_rows[rows] == -2) | (self.term_rows[cols] == -2)) & (vals != 0)) \
+                or np.any(outside & (v != 0)):
+            names = ", ".join(sorted({t.kind or type(t).__name__ for t in self.model.terms}))
+            raise RuntimeError(f"a term's tangent ({names}) couples dofs outside the "
+                               "groups its couplings() declared")
+        np.add.at(data, env.ptr[r] + c - env.first[r], v)
 
     def _tangent(self, F, S, lam_t, mu_t, extra, term_triplets):
         """The bordered tangent in the solver's numbering, and whether it is symmetric."""

@@ -34,6 +34,16 @@ class Term:
     def energy(self, u: np.ndarray, t: float) -> float:
         return 0.0
 
+    def couplings(self):
+        """The groups of nodes whose dofs this term's tangent may couple, fixed for the
+        run once set up: a sequence of node arrays (a 2D array row by row), each group's
+        nodes with each other (one node: its own dofs); [] for a term without a tangent.
+        Declaring them promises a symmetric tangent (an energy's Hessian): a small 2D
+        model then runs on the band engine, its envelope widened to hold the groups.
+        None (the default): any nodes, changing as it runs, or unsymmetric — the model
+        keeps the sparse path, which takes any triplets."""
+        return None
+
     def summary(self, u: np.ndarray, t: float) -> dict | None:
         """Figures a run's summary reports for this term (JSON-ready: numbers, lists,
         strings; units in the keys), e.g. a contact force; None reports nothing."""
