@@ -318,3 +318,84 @@ def test_modified_newton_on_the_band_engine(monkeypatch, inertia):
                   + 1e-3 * np.abs(full.final - spec.model.mesh.X).max())
     assert np.abs(modified.final - full.final).max() < tol
     assert np.abs(modified.positions - full.positions).max() < 5.0 * tol
+
+
+def _term_model(kind: str):
+    """A clamped-free bilayer strip with one physics term of ``kind`` that matters."""
+    plugins = fourdp.plugin_manager()
+    model = _model("quad9", (13, 5), length=12.0)
+    X = model.mesh.X
+    left = np.flatnonzero(X[:, 0] < 1e-9)
+    if kind == "rigid_jaw":
+        model.add_term(plugins.terms.get("rigid_jaw")(left, 0.05, 0.5))
+        model.add_nodal_force([int(np.argmax(X[:, 0] - X[:, 1]))], [0.0, -0.003])
+        return model
+    model.fix(left)
+    if kind == "springs":
+        right = np.flatnonzero(X[:, 0] > 12.0 - 1e-9)
+        model.add_term(plugins.terms.get("springs")(right, [0.0, 0.02]))
+    elif kind == "buoyancy":
+        for mat in model.materials:
+            mat.density = 1e-6
+        model.add_gravity([0.0, -9810.0])
+        model.add_term(plugins.terms.get("buoyancy")(4e-7, [0.0, -9810.0]))
+    elif kind in ("plane", "foundation"):
+        # the curling strip's tip meets a floor 0.3 mm below its bottom
+        plane = plugins.terms.get("rigid_plane")
+        point = [0.0, float(X[:, 1].min()) - 0.3]
+        model.add_term(plane(point, [0.0, 1.0], 1.0) if kind == "plane" else
+                       plane(point, [0.0, 1.0], None, foundation=0.5))
+    return model
+
+
+@pytest.mark.parametrize("kind", ["rigid_jaw", "springs", "buoyancy", "plane", "foundation"])
+def test_terms_with_couplings_run_on_the_band_engine(monkeypatch, kind):
+    """A model with a physics term that declares its couplings runs on the band engine —
+    the envelope widened to the jaw's nodes, the term's nodes kept out of condensation —
+    and gives the sparse path's result (SuperLU on the assembled triplets): the same
+    steps and Newton iterations, the same shapes to round-off."""
+    monkeypatch.setattr(integrators, "MODIFIED_NEWTON_BAND", False)
+    model = _term_model(kind)
+    opts = fourdp.SolverOptions()
+    times = [0.0, 0.5, 1.0]
+    solver = integrators._Implicit(model, opts)
+    assert solver.engine == "band"
+    band = model.simulate(times, opts)
+    sparse = model.simulate(times, dataclasses.replace(opts, linear_solver="superlu"))
+    assert band.stats["linear_solver"] == "band"
+    for key in ("steps", "rejected_error", "rejected_newton", "newton_iterations"):
+        assert band.stats[key] == sparse.stats[key], key
+    assert np.abs(band.positions - sparse.positions).max() < 1e-9
+    assert np.abs(band.reactions - sparse.reactions).max() < 1e-9
+    # the term did something: the run without it differs
+    bare = model.terms.pop()
+    model._cache.clear()
+    free = model.simulate(times, opts)
+    model.add_term(bare)
+    assert np.abs(free.final - band.final).max() > 1e-4
+
+
+def test_a_term_without_couplings_keeps_the_sparse_path_and_a_wrong_one_is_caught():
+    """A term that does not declare its couplings (the default: any nodes, e.g. self-
+    contact) keeps the model on the sparse path; one whose tangent leaves the groups it
+    declared is stopped with a message that names it, not solved wrongly."""
+    model = _term_model("springs")
+    springs = model.terms[0]
+
+    class Undeclared(type(springs)):
+        def couplings(self):
+            return None
+    model.terms[0] = Undeclared(springs.nodes, [0.0, 0.02])
+    model.terms[0].setup(model)
+    assert integrators._Implicit(model, fourdp.SolverOptions()).engine == "sparse"
+
+    class Wrong(type(springs)):
+        kind = "wrong_springs"
+
+        def couplings(self):
+            return []                       # yet it has a tangent on its nodes
+    model.terms[0] = Wrong(springs.nodes, [0.0, 0.02])
+    model.terms[0].setup(model)
+    model._cache.clear()
+    with pytest.raises(RuntimeError, match="wrong_springs"):
+        model.simulate([0.0, 1.0], fourdp.SolverOptions())
