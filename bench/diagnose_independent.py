@@ -84,30 +84,33 @@ def run_case(task) -> dict:
     else:
         correct = named is not None and \
             set(named.split(" + ")) == set(case.expected.split(" + "))
+    # the reported values (verified with the explanation's own mesh correction) and the
+    # first fit that named it (the ranking's, on the nominal correction)
     values = {k: v["value"] for k, v in j["parameters"].items()}
     errors = {k: v["error"] for k, v in j["parameters"].items()}
     mesh = d.mesh or {}
-    refined = mesh.get("values") or {}
+    ranked = next((row for row in j["ranking"] if row.get("candidate") == named), None)
+    first = {k: v["value"] for k, v in (ranked or {}).get("parameters", {}).items()}
     parts = named.split(" + ") if named else []
     recovery = {}
     scale = it._nominal_constants(it.nominal_for(case, nominal))["rho_gel"]
     for name, true in case.params.items():
         cand, par = it.PARAMETERS[case.effect][name]
         if cand not in parts:
-            recovery[name] = {"true": true, "fitted": None, "refined": None}
+            recovery[name] = {"true": true, "fitted": None, "first": None}
             continue
         key = f"{cand}.{par}" if len(parts) > 1 else par
         fit = values.get(key)
-        fine = refined.get(key)
+        early = first.get(key)
         ref = scale if name == "fluid_density" else true
 
         def rel(v):
             return None if v is None or ref == 0 else (v - true) / ref
 
-        final = fine if fine is not None else fit
-        recovery[name] = {"key": key, "true": true, "fitted": fit, "error": errors.get(key),
-                          "refined": fine, "rel": rel(fit), "rel_refined": rel(fine),
-                          "rel_final": rel(final),
+        err = errors.get(key)
+        recovery[name] = {"key": key, "true": true, "fitted": fit, "error": err,
+                          "first": early, "rel": rel(fit), "rel_first": rel(early),
+                          "within_error": None not in (err, fit) and abs(fit - true) <= err,
                           "relative_to": "rho_gel" if name == "fluid_density" else "truth"}
     sigma = case.noise
     row.update(named=named, verdict=verdict, said=named or verdict, correct=bool(correct),
@@ -115,7 +118,8 @@ def run_case(task) -> dict:
                recovery=recovery, fitted=values,
                rms_before=j["rms_before"], rms_after=j["rms_after"],
                rms_before_sigma=j["rms_before"] / sigma, rms_after_sigma=j["rms_after"] / sigma,
-               rms_after_refined=mesh.get("rms_mm"), noise_estimated=j["noise"],
+               rms_after_first=(ranked or {}).get("rms_mm"), verified=j["verified"],
+               noise_estimated=j["noise"],
                mesh_check={k: v for k, v in mesh.items() if k != "values"} if mesh else None,
                simulations=j["simulations"], wall_s=wall,
                frames=rec.n_frames, markers=rec.n_markers)
@@ -149,17 +153,16 @@ def report(rows: list[dict], sizes: dict, truths: dict) -> str:
             out.append(f"{r['case']:<{w}s}FAILED: {r['error']}")
     out.append("")
     out.append(f"{'case':{w}s} {'named / verdict':34s} ok   {'effect':>7s} {'σ':>6s} "
-               f"{'RMS before':>10s} {'after':>6s} {'refined':>8s} {'sims':>5s} {'wall':>7s}  "
+               f"{'RMS before':>10s} {'first':>6s} {'after':>6s} {'sims':>5s} {'wall':>7s}  "
                f"{'truth':>7s}")
     for r in ok_rows:
         size = sizes.get(r["case"], {})
         tw = truths.get(r["case"], {}).get("wall_s")
-        ra = r["rms_after_refined"]
+        ra = r["rms_after_first"]
         ra = "—" if ra is None else f"{ra / r['noise_true']:.2f}σ"
         out.append(f"{r['case']:{w}s} {str(r['said'])[:34]:34s} {'yes' if r['correct'] else 'NO ':3s}  "
                    f"{_fmt(size.get('peak_sigma'), '6.1f')}σ {r['noise_true']:6.4f} "
-                   f"{r['rms_before_sigma']:9.2f}σ {r['rms_after_sigma']:5.2f}σ "
-                   f"{ra:>8s} "
+                   f"{r['rms_before_sigma']:9.2f}σ {ra:>6s} {r['rms_after_sigma']:5.2f}σ "
                    f"{r['simulations']:5d} {r['wall_s']:6.1f}s  {_fmt(tw, '6.1f')}s")
         if r["rivals"]:
             out.append(f"{'':{w}s}   cannot tell apart from: {', '.join(r['rivals'])}")
@@ -167,8 +170,9 @@ def report(rows: list[dict], sizes: dict, truths: dict) -> str:
                "control, or for jaw the weight alone — in σ of the case; truth: wall time of "
                "the truth's simulation when it was made)")
     out.append("")
-    out.append("Parameters of the expected candidate (truth; fitted on the nominal mesh ± 1σ; "
-               "refitted on the refined mesh where the diagnosis did)")
+    out.append("Parameters of the expected candidate (truth; the first fit, on the nominal "
+               "correction; the reported value ± 1 standard error, verified with the "
+               "explanation's own mesh correction)")
     for r in ok_rows:
         for name, v in r["recovery"].items():
             unit = it.unit(r["effect"], name)
@@ -178,23 +182,26 @@ def report(rows: list[dict], sizes: dict, truths: dict) -> str:
                 continue
             tag = " (error relative to ρ_gel)" if v["relative_to"] == "rho_gel" else ""
             out.append(f"  {r['case']:{w}s} {name:14s} true {v['true']:<10.4g} {unit:10s} "
-                       f"fitted {v['fitted']:.4g} ± {_fmt(v['error'], '.2g')} "
-                       f"({_pct(v['rel'])}); refined {_fmt(v['refined'])} "
-                       f"({_pct(v['rel_refined'])}){tag}")
+                       f"first {_fmt(v['first'])} ({_pct(v['rel_first'])}); reported "
+                       f"{v['fitted']:.4g} ± {_fmt(v['error'], '.2g')} ({_pct(v['rel'])})"
+                       f"{tag}")
     out.append("")
     n = len(rows)
     n_ok = sum(r.get("correct", False) for r in rows)
     fitted = [v for r in ok_rows for v in r["recovery"].values()]
-    within = [v for v in fitted if v.get("rel_final") is not None and abs(v["rel_final"]) <= 0.1]
+    within = [v for v in fitted if v.get("rel") is not None and abs(v["rel"]) <= 0.1]
+    within_err = [v for v in fitted if v.get("rel") is not None and
+                  (abs(v["rel"]) <= 0.1 or v["within_error"])]
     effect_rows = [r for r in ok_rows if r["expected"] is not None]
     to_noise = [r for r in effect_rows if r["rms_after_sigma"] <= 1.5]
     walls = [r["wall_s"] for r in ok_rows]
     out.append(f"named alone (the control: nothing significant or discretisation): {n_ok} of "
                f"{n} ({100.0 * n_ok / max(n, 1):.0f}%; goal ≥ 90%)")
-    out.append(f"parameters within 10% of the truth (refined value where refitted): "
+    out.append(f"parameters within 10% of the truth (the reported values): "
                f"{len(within)} of {len(fitted)} truth parameters "
                f"({sum(v.get('fitted') is None for v in fitted)} not fitted: the expected "
-               "candidate was not named)")
+               f"candidate was not named); within 10% or one standard error: "
+               f"{len(within_err)}")
     out.append(f"RMS after ≤ 1.5σ (true σ): {len(to_noise)} of {len(effect_rows)} effect cases")
     if walls:
         out.append(f"wall time per diagnosis: median {statistics.median(walls):.1f} s, max "

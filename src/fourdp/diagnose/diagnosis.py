@@ -71,15 +71,30 @@ class Diagnosis(BeforeAfter):
     simulations: int
     wall_time: float
     model_name: str = ""
-    mesh: dict | None = None            # the best explanation refitted on a refined mesh
+    mesh: dict | None = None            # the best explanation's own mesh check and refit
     model_error: float = 0.0            # mm: the discretisation error left in the fitted model
+    #: the best explanation refitted with its own mesh correction: what the diagnosis
+    #: reports (values, RMS after); the ranking keeps the fits that named it
+    final: Fit | None = None
+
+    @property
+    def explanation(self) -> Fit | None:
+        """The fit the diagnosis reports: the verified refit, else the ranked one."""
+        if self.final is not None:
+            return self.final
+        return self.best.fit if self.best is not None else None
+
+    @property
+    def rms_after(self) -> float:
+        f = self.explanation
+        return f.rms if f is not None else self.nominal.rms
 
     def to_json(self) -> dict:
         """Plain JSON types only; non-finite numbers become None."""
         return _plain(self._json())
 
     def _json(self) -> dict:
-        best = self.best.fit if self.best is not None else None
+        best = self.explanation
         return {
             "verdict": self.verdict.kind,
             "text": self.verdict.text,
@@ -98,6 +113,7 @@ class Diagnosis(BeforeAfter):
             "location_after": self.after.to_dict() if self.after is not None else None,
             "discretisation": self.discretisation.to_dict() if self.discretisation else None,
             "mesh_check": self.mesh, "model_error_mm": self.model_error,
+            "verified": self.final is not None,
             "corrected": bool(self.discretisation is not None and self.discretisation.corrected),
             "simulations": self.simulations, "wall_time_s": self.wall_time,
             "recording": {"source": self.recording.source, "frames": self.recording.n_frames,
@@ -253,7 +269,7 @@ def diagnose(model_path: str | Path, recording: str | Path | Recording,
     ranking = score(fits, est)
     singles = {c.name: c for c in chosen}
     best_single = next((r for r in ranking if r.accepted), None)
-    mesh, mesh_of = None, None
+    mesh, mesh_of, final = None, None, None
     tolerance = float(np.hypot(est.sigma, model_error))     # noise and the model's own error
     if combine and best_single is not None and not best_single.explains and \
             best_single.fit.rms <= MESH_TO_NOISE * tolerance:
@@ -265,7 +281,7 @@ def diagnose(model_path: str | Path, recording: str | Path | Recording,
         # refitted on a refined mesh needs no partner (the partner would fit mesh error)
         say(f"checking {best_single.name}'s own mesh convergence, refitting")
         mesh = mesh_check(best_single.fit, ctx, sim, obs, est, correct=mesh_correction)
-        mesh_of = best_single.name
+        mesh_of, final = best_single.name, (mesh or {}).pop("fit", None)
         if mesh is not None and mesh["rms_mm"] <= MESH_TO_NOISE * tolerance:
             combine = False
     if combine and (best_single is None or not best_single.explains) and \
@@ -316,17 +332,21 @@ def diagnose(model_path: str | Path, recording: str | Path | Recording,
     if best is not None and refine and mesh_of != best.name:
         say(f"checking {best.name}'s own mesh convergence, refitting")
         mesh = mesh_check(best.fit, ctx, sim, obs, est, correct=mesh_correction)
+        final = (mesh or {}).pop("fit", None)
     elif best is None:
-        mesh = None
+        mesh = final = None
+    if mesh is None or mesh.get("method") != "own mesh correction":
+        final = None                  # a refit on another mesh: reported beside, not instead
     verdict = _verdict(best, ranking, nominal, est, disc, ctx, sim, mesh, model_error)
     verdict.limits = data_limits(rec, est, ranking, best)
     after = None
     if best is not None:
-        after = locate(rec, residual_field(rec, best.fit.simulated.markers), first, est.sigma)
+        shown = final if final is not None else best.fit
+        after = locate(rec, residual_field(rec, shown.simulated.markers), first, est.sigma)
     where = locate(rec, r0, first, est.sigma)
     return Diagnosis(rec, ctx, est, nominal, where, disc, ranking, skipped, best, after,
                      verdict, sim.simulations, _time.perf_counter() - t_wall, spec.name, mesh,
-                     model_error)
+                     model_error, final)
 
 
 def _refit_parts(pair: Ranked, fits: list[Fit], singles: dict, ctx, sim, obs, sigma,
@@ -446,7 +466,17 @@ def _verdict(best, ranking, nominal, est, disc, ctx, sim, mesh=None,
         head += (f" It explains most of the mismatch; {left:.2g} mm ({left / sigma:.1f}σ) "
                  f"beyond the noise remain that no candidate explains cleanly (lack-of-fit "
                  f"p = {best.lack_of_fit.p:.2g}{own}).")
-    if mesh is not None:
+    if mesh is not None and mesh.get("method") == "own mesh correction":
+        fine = "; ".join(f"{k} = {_pm(v, mesh['errors'].get(k), f.units.get(k, ''))}"
+                         for k, v in mesh["values"].items())
+        levels = " → ".join(f"{a} × {b}" for a, b, *_ in mesh["levels"])
+        head += (f" Verified on its own refined meshes ({levels} nodes: its own "
+                 f"discretisation error on the nominal mesh ≈ {mesh['own_error_mm']:.2g} mm) "
+                 f"and refitted with that error corrected: {fine}, RMS {mesh['rms_mm']:.3g} mm"
+                 + (" — the values reported." if mesh["converged"] else
+                    f" — the values reported; they moved from the first fit ({params}) by "
+                    f"more than its uncertainty: the effect changes the mesh the model needs."))
+    elif mesh is not None:
         nodes = ctx.data["mesh"]["nodes"]
         fine = "; ".join(f"{k} = {_pm(v, mesh['errors'].get(k), f.units.get(k, ''))}"
                          for k, v in mesh["values"].items())

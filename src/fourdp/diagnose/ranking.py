@@ -285,8 +285,11 @@ class DiscretisationCheck:
             return rms(self.converged - self.simulated[-1].markers)
         return self.levels[-1].change_rms if self.levels else float("nan")
 
-    def assess(self, rec: Recording, obs: Observations, noise: NoiseEstimate) -> None:
-        """Score the levels against the recording at noise ``noise`` and decide."""
+    def assess(self, rec: Recording, obs: Observations, noise: NoiseEstimate,
+               order: float | None = None) -> None:
+        """Score the levels against the recording at noise ``noise`` and decide;
+        ``order``: the convergence order observed before (two levels then extrapolate
+        with it)."""
         sigma = noise.sigma
         self.levels = []
         for k, (nodes, sim) in enumerate(zip(self.nodes, self.simulated)):
@@ -295,7 +298,7 @@ class DiscretisationCheck:
             self.levels.append(Level(nodes, rms(r), float(np.sum((r / sigma) ** 2)),
                                      lack_of_fit(rec, residual_field(rec, sim.markers), noise).p,
                                      change))
-        self.order = None
+        self.order = order if len(self.levels) == 2 else None
         if len(self.levels) >= 3:
             d1, d2 = self.levels[1].change_rms, self.levels[2].change_rms
             if d1 > 0 and d2 > 0 and d2 < 0.9 * d1:
@@ -386,8 +389,9 @@ def _discretisation_verdict(check: DiscretisationCheck, noise: NoiseEstimate, n:
 
 #: defect-correction rounds of the explanation's own mesh check: each re-simulates it at
 #: the latest values on the refined meshes and refits; they stop once the values hold
-#: (within half a standard error or 2%)
-OWN_CORRECTION_ROUNDS = 3
+#: (within a tenth of a standard error or 2%). Rounds after the first refine 2× only and
+#: extrapolate with the order the first one observed (the 4× mesh costs the most)
+OWN_CORRECTION_ROUNDS = 5
 
 
 def mesh_check(best: Fit, ctx: ModelContext, simulator: Simulator, obs: Observations,
@@ -403,18 +407,22 @@ def mesh_check(best: Fit, ctx: ModelContext, simulator: Simulator, obs: Observat
     by its own error towards their Richardson limit (a defect-correction iteration, warm
     start). Without (``--no-mesh-correction``: the mesh is taken as it is) it is refitted
     on the mesh refined 2×. ``converged`` when every value moved by less than
-    max(2 standard errors, 2%). None when a model does not solve."""
+    max(2 standard errors, 2%); ``fit`` the refit (a :class:`Fit`, not JSON). None when a
+    model does not solve."""
     if correct:
-        refit, values, sims = best, best.values, 0
+        refit, values, sims, order, levels = best, best.values, 0, None, None
         for _ in range(OWN_CORRECTION_ROUNDS):
             fitted = best.candidate.apply(copy.deepcopy(ctx.data), values, ctx)
             first = simulator.run(fitted, corrected=False)
             if first is None:
                 return None
-            check = _refine_levels(fitted, first, simulator, noise.sigma, corrected=False)
-            check.assess(ctx.recording, obs, noise)
+            check = _refine_levels(fitted, first, simulator, noise.sigma, levels,
+                                   corrected=False)
+            check.assess(ctx.recording, obs, noise, order)
             if check.reference is None:
                 return None
+            if levels is None and check.order is not None:
+                order, levels = check.order, 2
             state = simulator.correction_state()
             simulator.correct_towards(check.reference, fitted, check.corrections())
             try:
@@ -423,7 +431,7 @@ def mesh_check(best: Fit, ctx: ModelContext, simulator: Simulator, obs: Observat
             finally:
                 simulator.restore(state)
             sims += refit.simulations + len(check.simulated)
-            if refit.simulated is None or _within(refit.values, values, refit.errors):
+            if refit.simulated is None or _within(refit.values, values, refit.errors, 0.1):
                 break
             values = refit.values
         refit.simulations = sims
@@ -443,10 +451,11 @@ def mesh_check(best: Fit, ctx: ModelContext, simulator: Simulator, obs: Observat
         return None
     return {"nodes": nodes, "values": refit.values, "errors": refit.errors,
             "rms_mm": refit.rms, "simulations": refit.simulations,
-            "converged": _within(refit.values, best.values, best.errors, 2.0)} | how
+            "converged": _within(refit.values, best.values, best.errors, 2.0),
+            "fit": refit} | how
 
 
-def _within(values: dict, old: dict, errors: dict, spread: float = 0.5) -> bool:
+def _within(values: dict, old: dict, errors: dict, spread: float) -> bool:
     """Every value within max(``spread`` standard errors, 2%) of ``old``."""
     for k, v in old.items():
         e = errors.get(k, 0.0)

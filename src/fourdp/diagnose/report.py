@@ -226,7 +226,7 @@ def _polys(X: np.ndarray, conn: np.ndarray) -> np.ndarray:
 
 
 def _after(d):
-    return d.best.fit.simulated if d.best is not None else None
+    return d.explanation.simulated if d.explanation is not None else None
 
 
 def plot_residual_map(d, path: Path) -> Path:
