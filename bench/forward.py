@@ -9,11 +9,15 @@
    speed-up over the old path and over the path before it, and its distance from the old
    path's shapes. Then where its time goes: the element passes (residual and tangent),
    the linear solves (LDLᵀ, solve, update) and the rest (Python per step).
-3. Larger problems on the sparse path, where only the cubic Newton start applies:
+3. Physics terms on the band engine (a term that declares its couplings): the diagnosis
+   benchmark's nominal strip (31 × 9, 51 frames) with a rigid jaw on a compliant mount
+   under its weight, and with a soft floor its tip curls onto — default (band) against
+   the sparse path it used before, interleaved, medians.
+4. Larger problems on the sparse path, where only the cubic Newton start applies:
    Fig. 2(b) at 61 × 17 nodes (2071 unknowns, SuperLU minimum degree) and the 3D gripper
    finger at 13 × 11 × 5 hex27 nodes (2145 unknowns), old start against new, one run each
    (``--no-large`` skips them).
-4. Both integrators on a time-scaled Fig. 2(b) — density × 1e6, TPU viscosity 0.1 MPa·s,
+5. Both integrators on a time-scaled Fig. 2(b) — density × 1e6, TPU viscosity 0.1 MPa·s,
    on the paper's own triangles — that explicit RK23 can finish (SPEC §2: at physical
    density it needs microsecond steps): wall times, their ratio, steps, and how far the
    two tip trajectories are apart (same equations of motion, so they should coincide),
@@ -142,6 +146,45 @@ def fig2b_paths(spec, repeats: int = 9) -> None:
     print(f"  peak memory of this process so far {peak_rss_mb():.0f} MB")
 
 
+def terms_on_band(repeats: int = 5) -> None:
+    """A jaw and a floor model, band engine (default) against the sparse path."""
+    import dataclasses
+
+    from fourdp.modelfile import build_model, read_model_data
+    base = ROOT / "studies" / "diagnose_independent"
+    cases = [("jaw on a mount, weight", base / "model_with_weight.toml",
+              {"kind": "rigid_jaw", "nodes": "left", "stiffness": 0.03, "rotational": 2.0}),
+             ("soft floor under the tip", base / "model.toml",
+              {"kind": "rigid_plane", "point": [0.0, -4.0], "normal": [0.0, 1.0],
+               "foundation": 0.03})]
+    print(f"\nPhysics terms on the band engine (31 × 9, 51 frames), medians of {repeats} "
+          "interleaved runs")
+    for label, path, term in cases:
+        data = read_model_data(path)
+        if term["kind"] == "rigid_jaw":          # the jaw holds the end face instead
+            data["constraints"] = []
+        data["terms"] = list(data.get("terms", [])) + [term]
+        spec = build_model(data, path)
+        opts = {"band (default)": spec.options,
+                "sparse (before)": dataclasses.replace(spec.options,
+                                                       linear_solver="superlu_rcm")}
+        wall = {k: [] for k in opts}
+        res = {}
+        for k, o in opts.items():                            # warm-up
+            spec.model.simulate(spec.times, o)
+        for _ in range(repeats):
+            for k, o in opts.items():
+                w0 = time.perf_counter()
+                res[k] = spec.model.simulate(spec.times, o)
+                wall[k].append(time.perf_counter() - w0)
+        band, sparse = (float(np.median(wall[k])) for k in opts)
+        a, b = res.values()
+        print(f"  {label:28s} band {band * 1e3:7.1f} ms ({a.stats['linear_solver']}), sparse "
+              f"{sparse * 1e3:7.1f} ms ({b.stats['linear_solver']}): ×{sparse / band:.2f}; "
+              f"Newton {a.stats['newton_iterations']} / {b.stats['newton_iterations']}, "
+              f"shapes {np.abs(a.positions - b.positions).max():.1e} mm apart")
+
+
 def larger_problems() -> None:
     """The old Newton start against the new on two larger models (sparse path)."""
     import dataclasses
@@ -182,6 +225,7 @@ def main() -> None:
 
     spec = load_model(STUDY)
     fig2b_paths(spec)
+    terms_on_band()
     if "--no-large" not in sys.argv[1:]:
         larger_problems()
 

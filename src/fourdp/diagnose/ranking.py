@@ -389,13 +389,15 @@ def _discretisation_verdict(check: DiscretisationCheck, noise: NoiseEstimate, n:
 
 #: defect-correction rounds of the explanation's own mesh check: each re-simulates it at
 #: the latest values on the refined meshes and refits; they stop once the values hold
-#: (within a tenth of a standard error or 2%). Rounds after the first refine 2× only and
-#: extrapolate with the order the first one observed (the 4× mesh costs the most)
-OWN_CORRECTION_ROUNDS = 5
+#: (within a tenth of a standard error or 2%). Rounds
+#: after the first refine 2× only and extrapolate with the order the first one observed
+#: (the 4× mesh costs the most)
+OWN_CORRECTION_ROUNDS = 6
 
 
 def mesh_check(best: Fit, ctx: ModelContext, simulator: Simulator, obs: Observations,
-               noise: NoiseEstimate, budget: int = 10, correct: bool = True) -> dict | None:
+               noise: NoiseEstimate, budget: int | None = None,
+               correct: bool = True) -> dict | None:
     """Solution verification of the fitted explanation, then a refit that trusts it.
 
     A missing effect changes how fine a mesh the model needs (a floor that holds the
@@ -409,9 +411,12 @@ def mesh_check(best: Fit, ctx: ModelContext, simulator: Simulator, obs: Observat
     on the mesh refined 2×. ``converged`` when every value moved by less than
     max(2 standard errors, 2%); ``fit`` the refit (a :class:`Fit`, not JSON). None when a
     model does not solve."""
+    # simulations per refit: a finite-difference jacobian costs one per parameter, so a
+    # few Gauss-Newton iterations need several times that
+    budget = budget or 6 * (len(best.values) + 1)
     if correct:
         refit, values, sims, order, levels = best, best.values, 0, None, None
-        for _ in range(OWN_CORRECTION_ROUNDS):
+        for rounds in range(1, OWN_CORRECTION_ROUNDS + 1):
             fitted = best.candidate.apply(copy.deepcopy(ctx.data), values, ctx)
             first = simulator.run(fitted, corrected=False)
             if first is None:
@@ -437,7 +442,7 @@ def mesh_check(best: Fit, ctx: ModelContext, simulator: Simulator, obs: Observat
         refit.simulations = sims
         nodes = list(ctx.data["mesh"]["nodes"])
         how = {"levels": check.nodes, "own_error_mm": check.own_error,
-               "method": "own mesh correction"}
+               "method": "own mesh correction", "rounds": rounds}
     else:
         fine = refined(ctx.data, 2)
         spec = build_model(fine, ctx.source, ctx.plugins)
