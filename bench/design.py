@@ -1,9 +1,10 @@
 """Inverse-design benchmark: the paper's Fig. 2(b) and 2(c) end to end, printed figures.
 
 For each design: simulations used and wall time (median of several runs), for the
-paper's optimiser (bounded_scalar = fminbnd) and for bracket_root; then l* of Fig. 2(c)
+paper's optimiser (bounded_scalar = fminbnd), bracket_root and newton_scalar (exact
+derivatives: each simulation carries the direct sensitivities, ~2.6× a plain one); then l* of Fig. 2(c)
 over the length of the fixed part, which the paper does not give (the honest answer is
-this table). Goal: each design under 2 s (the paper: under 2 hours).
+this table). Goals (issue 14): Fig. 2(b) ≤ 1 s, Fig. 2(c) ≤ 0.5 s (the paper: under 2 hours).
 
 Run: ``make bench`` (or ``.venv/bin/python bench/design.py``).
 """
@@ -29,7 +30,7 @@ def main() -> None:
           f"{'sims':>5s} {'wall (s)':>9s}  paper")
     paper = {"fig2_free": "73.81 mm", "fig2_fixed": "34.87 mm"}
     for name in ("fig2_free", "fig2_fixed"):
-        for opt in ("bounded_scalar", "bracket_root"):
+        for opt in ("bounded_scalar", "bracket_root", "newton_scalar"):
             spec = load_design(ROOT / "studies" / f"{name}.toml", plugins)
             spec.optimizer = plugins.optimizers.get(opt)()
             run_design(spec, plugins)                      # warm-up (numba cache, imports)

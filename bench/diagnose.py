@@ -2,9 +2,11 @@
 
 One recording per candidate in the library — made from the nominal model with that one
 effect switched on at a stated true value — plus a control with nothing concealed. Every
-"true" sample is simulated on a finer mesh than the nominal model (61 × 17 against
-31 × 9 nodes, so the recordings carry the nominal mesh's own discretisation error, as a
-real sample would), seen by twelve dots on the faces at 40 frames over 20 s, with
+"true" sample is simulated on a finer mesh than the nominal model (121 × 33 against
+31 × 9 nodes — the finest level of the diagnosis's own solution verification, 4×: a truth
+on a coarser mesh carries discretisation error of its own that the verification rightly
+sees as a mismatch, 0.09–0.14 mm at 61 × 17 since the clamped corner does not converge
+regularly; so the recordings carry the nominal mesh's error, as a real sample would), seen by twelve dots on the faces at 40 frames over 20 s, with
 Gaussian tracking noise σ = 0.04 mm. Each recording is diagnosed blind with the whole
 library (`fourdp.diagnose.diagnose`, default options plus ``mesh_correction``: the
 samples carry the nominal mesh's discretisation error, which is then subtracted before
@@ -18,7 +20,7 @@ candidates are fitted; ``--no-mesh-correction`` to compare), and the benchmark p
   the whole library in under 2 minutes on 2 cores).
 
 Figures only, never pass/fail. ``--quick`` runs the same cases on the coarse model of the
-tests (tests/data/diagnose_bilayer.toml, 11 × 5, truth on 21 × 9, 9 frames);
+tests (tests/data/diagnose_bilayer.toml, 11 × 5, truth on 41 × 17, 9 frames);
 ``--cases a,b`` picks cases; ``--json FILE`` writes every number.
 """
 
@@ -178,8 +180,8 @@ def main(argv=None) -> int:
                     help="fit candidates without subtracting the mesh's own error")
     args = ap.parse_args(argv)
     plugins = fourdp.plugin_manager()
-    model, frames, nodes = (QUICK_MODEL, QUICK_FRAMES, (21, 9)) if args.quick else \
-        (MODEL, FRAMES, (61, 17))
+    model, frames, nodes = (QUICK_MODEL, QUICK_FRAMES, (41, 17)) if args.quick else \
+        (MODEL, FRAMES, (121, 33))
     todo = cases(nodes)
     if args.cases:
         names = [n.strip() for n in args.cases.split(",")]

@@ -15,6 +15,13 @@
     negative), which turns a touching minimum into a root — but a root of a different
     quantity: for the free ring the mean signed chord vanishes between the closure of
     the bottom and of the top end points, not where their mean distance is smallest.
+``newton_scalar``
+    One variable, with the exact derivative of the metric (direct sensitivities, one
+    simulation each): Newton steps on D − T, which reach a root in a few evaluations,
+    and where the metric only touches the target (the chord of Fig. 2(b)'s ring has a
+    minimum of 0.08 mm, no root) the cut of r's tangents at the ends of the bracket that
+    the sign of dJ/dx gives: such a minimum is the kink where two distances that cannot
+    vanish at once cross, and the cut finds it in a step or two.
 ``nelder_mead``
     Several variables at once (the paper's stated future work), bounded simplex search.
 ``lbfgsb``
@@ -103,6 +110,88 @@ class BracketRoot(Optimizer):
         msg = "root bracketed and found" + ("" if monotonic else
                                            "; the evaluated residuals are not monotonic in x")
         return Outcome(np.array([x]), bool(info.converged), msg)
+
+
+#: newton_scalar stops on a cut that moves less than xtol once both bracket ends are
+#: within this many xtol (their tangents then hold to the kink)
+NEAR = 200
+
+
+class NewtonScalar(Optimizer):
+    name = "newton_scalar"
+    description = "Newton on D − T with exact derivatives, safeguarded secant on dJ/dx at a touching minimum"
+    max_variables = 1
+
+    defaults = {"xtol": 1e-4, "max_evaluations": 30}
+
+    def run(self, problem) -> Outcome:
+        (lo, hi), = problem.bounds
+        a, b = lo, hi                     # the minimiser of J lies in [a, b]
+        ta = tb = None                    # (r, dr/dx, dJ/dx) at a and b where evaluated
+        x = float(np.clip(problem.x0[0], lo, hi))
+        push = 0.0                        # the safeguard's step, growing while it repeats
+        kinked = True                     # the cut's model holds (see below)
+        predicted = None                  # r the last cut predicted at its point
+        for _ in range(self.max_evaluations):
+            ev = problem.evaluate([x], gradient=True)
+            r = float(ev.metrics[0] if ev.metrics is not None else ev.metric) - problem.target
+            dr = float(np.asarray(ev.jacobian)[0, 0])
+            g = float(ev.gradient[0])
+            if g == 0.0 or r == 0.0:
+                return Outcome(np.array([x]), True, "dJ/dx = 0: the target met or a minimum")
+            if predicted is not None and abs(r - predicted[0]) > 0.5 * abs(predicted[1] - predicted[0]):
+                kinked = False            # a smooth minimum: the tangents undercut it
+            predicted = None
+            if g < 0:
+                a, ta = x, (r, dr, g)
+            else:
+                b, tb = x, (r, dr, g)
+            if b - a <= 1.5 * self.xtol:
+                break
+            # Newton on the residual (Gauss–Newton on J): quadratic to a root
+            touching = ta is not None and tb is not None and ta[0] * tb[0] > 0
+            nxt = x - r / dr if dr != 0.0 and not touching else np.inf
+            if a < nxt < b:
+                if abs(nxt - x) < self.xtol:
+                    break                    # Newton converged
+                x = float(nxt)
+                continue
+            # where Newton would leave the bracket, or r has one sign at both ends (a
+            # touching minimum): a metric that touches is usually the kink of two
+            # distances that cannot vanish at once (the ring's two end points), which the
+            # cut of r's tangents at the bracket's ends finds in one step once both are
+            # near; where the cut mispredicts r (a smooth minimum), the secant on dJ/dx
+            nxt = 0.5 * (a + b)
+            if ta is not None and tb is not None:
+                (ra, sa, ga), (rb, sb, gb) = ta, tb
+                if kinked and sa != sb:
+                    nxt = (rb - ra + sa * a - sb * b) / (sa - sb)
+                    predicted = (ra + sa * (nxt - a), min(ra, rb))
+                elif gb != ga:
+                    nxt = a - ga * (b - a) / (gb - ga)
+            inside = a < nxt < b
+            if inside and abs(nxt - x) < self.xtol and b - a <= NEAR * self.xtol:
+                break                        # both ends near: the step is final
+            if not inside or abs(nxt - x) < 10 * self.xtol:
+                # a step that stalls at the end just evaluated, or leaves the bracket,
+                # proves nothing (a cut or secant with a far end is only as good as that
+                # end): step from it towards the other end, by 1% of the bracket (at least
+                # 10 xtol) and 4× more each time, so that a near end replaces the far one
+                push = max(4.0 * push, 10 * self.xtol, 0.01 * (b - a))
+                nxt = a + push if x == a else b - push if x == b else 0.5 * (a + b)
+                predicted = None
+            else:
+                push = 0.0
+            nxt = min(max(nxt, a + self.xtol), b - self.xtol) if b - a > 2 * self.xtol \
+                else 0.5 * (a + b)
+            x = float(nxt)
+        else:
+            return Outcome(np.array([x]), False, f"stopped after {self.max_evaluations} "
+                           "evaluations")
+        best = min((e for e in problem.history if e.gradient is not None),
+                   key=lambda e: e.objective)
+        return Outcome(np.array(best.x, float), True,
+                       f"converged: the minimiser of J in [{a:.6g}, {b:.6g}]")
 
 
 def _monotonic(problem, signed: bool) -> bool:
@@ -285,5 +374,5 @@ class DifferentialEvolution(_Population):
 
 @fourdp.hookimpl
 def fourdp_register_optimizers():
-    return [BoundedScalar, BracketRoot, NelderMead, LBFGSB, SLSQP, LeastSquares, CMAES,
-            DifferentialEvolution]
+    return [BoundedScalar, BracketRoot, NewtonScalar, NelderMead, LBFGSB, SLSQP, LeastSquares,
+            CMAES, DifferentialEvolution]

@@ -36,10 +36,17 @@ def test_calibrated_strain_is_what_the_calibration_finds(plugins):
 
 
 def test_fig2_free_gives_the_papers_ring_length(plugins):
-    """Fig. 2(b): with the calibrated strain the ring forms at l* = 73.81 mm (paper)."""
-    out = run_design(load_design(STUDIES / "fig2_free.toml", plugins), plugins)
-    assert out.reached
+    """Fig. 2(b): with the calibrated strain the ring forms at l* = 73.81 mm (paper), by
+    newton_scalar (exact derivatives) as by the paper's fminbnd (bounded_scalar) within
+    1e-3 mm, in at most a third of its simulations."""
+    spec = load_design(STUDIES / "fig2_free.toml", plugins)
+    out = run_design(spec, plugins)
+    spec.optimizer = plugins.optimizers.get("bounded_scalar")()
+    golden = run_design(spec, plugins)
+    assert out.reached and golden.reached
     assert out.x[0] == pytest.approx(73.81, abs=0.01)
+    assert abs(out.x[0] - golden.x[0]) < 1e-3
+    assert 3 * out.simulations <= golden.simulations
 
 
 def test_fig2_fixed_predicts_the_papers_length_and_bracketing_is_cheaper(plugins):

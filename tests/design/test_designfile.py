@@ -58,12 +58,12 @@ def error_of(path) -> UserError:
 # --- valid files ------------------------------------------------------------------------
 
 def test_the_study_file_loads():
-    """studies/fig2_free.toml as shipped: chord_length → 0 by bounded_scalar over the length."""
+    """studies/fig2_free.toml as shipped: chord_length → 0 by newton_scalar over the length."""
     spec = load_design(STUDIES / "fig2_free.toml")
     assert spec.name == "fig2_free" and spec.metric_name == "chord_length"
     assert type(spec.metric).name == "chord_length" and type(spec.metric).unit == "mm"
-    assert spec.optimizer_name == "bounded_scalar"
-    assert type(spec.optimizer).name == "bounded_scalar" and spec.optimizer.xtol == 1e-4
+    assert spec.optimizer_name == "newton_scalar"
+    assert type(spec.optimizer).name == "newton_scalar" and spec.optimizer.xtol == 1e-4
     assert spec.target == 0.0 and spec.tolerance > 0
     (v,) = spec.variables
     assert (v.path, v.lower, v.upper, v.initial, v.unit, v.name) == \

@@ -122,3 +122,50 @@ def test_a_generation_runs_in_workers(executor):
     assert [e.objective for e in evs] == pytest.approx(expected)
     assert p.simulations == 3 and p.simulate.calls == 0       # ran in the workers
     assert [list(e.x) for e in p.history] == [[0.5, 0.5], [1.0, 0.2], [2.0, 1.0]]
+
+
+class Scalar:
+    """One metric D(x) with its derivative: ``f`` returns (D, dD/dx)."""
+
+    def __init__(self, f):
+        self.f = f
+        self.points = []
+
+    def __call__(self, x, gradient=False):
+        self.points.append(float(x[0]))
+        D, dD = self.f(float(x[0]))
+        return Simulated(np.array([D]), D, np.zeros((2, 2)), {"steps": 1},
+                         np.array([[dD]]) if gradient else None)
+
+
+def _two_distances(x):
+    """The chord of a ring that cannot close at both end points at once: the mean of two
+    distances that vanish at 73.8 and 73.9 along slopes 1.1 and 0.9 — between them the
+    mean rises (slope +0.1), so the minimum is the kink at 73.8, 0.045 mm above zero."""
+    d1, s1 = abs(x - 73.8) * 1.1, np.sign(x - 73.8) * 1.1
+    d2, s2 = abs(x - 73.9) * 0.9, np.sign(x - 73.9) * 0.9
+    return 0.5 * (d1 + d2), 0.5 * (s1 + s2)
+
+
+@pytest.mark.parametrize("case", ["root", "kink", "smooth"])
+def test_newton_scalar_finds_roots_and_touching_minima_in_few_evaluations(case):
+    """newton_scalar against closed forms: a root of D − T (D = x³ + x = 2 at x = 1: Newton,
+    quadratic), the kinked minimum of two distances that cannot vanish at once (the mean
+    of 1.1|x − 73.8| and 0.9|x − 73.9| over [50, 100] is smallest at the kink x = 73.8,
+    0.045 above zero), and a smooth
+    touching minimum (D = 0.1 + (x − 2)², T = 0: minimiser 2). Each within its tolerance
+    (1e-4), in far fewer evaluations than fminbnd needs for the same (bounded_scalar)."""
+    f, bounds, target, x_star = {
+        "root": (lambda x: (x ** 3 + x, 3 * x ** 2 + 1), (0.0, 3.0), 2.0, 1.0),
+        "kink": (_two_distances, (50.0, 100.0), 0.0, 73.8),
+        "smooth": (lambda x: (0.1 + (x - 2.0) ** 2, 2 * (x - 2.0)), (0.0, 5.0), 0.0, 2.0),
+    }[case]
+    sim = Scalar(f)
+    p = DesignProblem([Variable("p.x", *bounds)], target, sim)
+    out = optimizer("newton_scalar").run(p)
+    assert out.converged
+    assert out.x[0] == pytest.approx(x_star, abs=2e-4)
+    ref = DesignProblem([Variable("p.x", *bounds)], target, Scalar(f))
+    optimizer("bounded_scalar").run(ref)
+    assert p.simulations <= {"root": 6, "kink": 8, "smooth": 10}[case]
+    assert p.simulations < ref.simulations
