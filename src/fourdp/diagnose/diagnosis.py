@@ -466,7 +466,13 @@ def _verdict(best, ranking, nominal, est, disc, ctx, sim, mesh=None,
         head += (f" It explains most of the mismatch; {left:.2g} mm ({left / sigma:.1f}σ) "
                  f"beyond the noise remain that no candidate explains cleanly (lack-of-fit "
                  f"p = {best.lack_of_fit.p:.2g}{own}).")
-    if mesh is not None and mesh.get("method") == "own mesh correction":
+    if mesh is not None and mesh.get("adopted") is False:
+        head += (f" Its own mesh check (the explanation refined 2× and 4×, refitted with "
+                 f"its own correction) left RMS {mesh['rms_mm']:.3g} mm, worse than the "
+                 f"first fit's {mesh['rms_first_mm']:.3g} mm: the refined meshes do not "
+                 f"converge regularly here, so the first fit is reported and its values "
+                 f"carry the mesh's error.")
+    elif mesh is not None and mesh.get("method") == "own mesh correction":
         fine = "; ".join(f"{k} = {_pm(v, mesh['errors'].get(k), f.units.get(k, ''))}"
                          for k, v in mesh["values"].items())
         levels = " → ".join(f"{a} × {b}" for a, b, *_ in mesh["levels"])

@@ -301,8 +301,11 @@ class DiscretisationCheck:
         self.order = order if len(self.levels) == 2 else None
         if len(self.levels) >= 3:
             d1, d2 = self.levels[1].change_rms, self.levels[2].change_rms
-            if d1 > 0 and d2 > 0 and d2 < 0.9 * d1:
-                self.order = math.log2(d1 / d2)      # a regular convergence only
+            # a regular convergence only, at least first order: a slower observed order is
+            # not the asymptotic range (a corner singularity), and extrapolating with it
+            # would amplify the last change many times (order 0.2: 6.7×)
+            if d1 > 0 and d2 > 0 and d2 <= 0.5 * d1:
+                self.order = math.log2(d1 / d2)
         if len(self.simulated) >= 2:
             # Richardson from the two finest levels, with the observed order (else 2)
             p = self.order if self.order is not None else 2.0
@@ -393,6 +396,8 @@ def _discretisation_verdict(check: DiscretisationCheck, noise: NoiseEstimate, n:
 #: after the first refine 2× only and extrapolate with the order the first one observed
 #: (the 4× mesh costs the most)
 OWN_CORRECTION_ROUNDS = 6
+#: a verified refit whose RMS is more than this times the first fit's is not adopted
+VERIFIED_WORSE = 1.25
 
 
 def mesh_check(best: Fit, ctx: ModelContext, simulator: Simulator, obs: Observations,
@@ -454,10 +459,17 @@ def mesh_check(best: Fit, ctx: ModelContext, simulator: Simulator, obs: Observat
         how = {"method": "refined mesh"}
     if refit.simulated is None:
         return None
+    if correct and refit.rms > VERIFIED_WORSE * best.rms:
+        # the verification made the fit worse: its reference is not to be trusted (a
+        # mesh that does not converge regularly), so the first fit stays the reported one
+        how |= {"adopted": False, "rms_first_mm": best.rms}
+        refit_fit = None
+    else:
+        refit_fit = refit
     return {"nodes": nodes, "values": refit.values, "errors": refit.errors,
             "rms_mm": refit.rms, "simulations": refit.simulations,
             "converged": _within(refit.values, best.values, best.errors, 2.0),
-            "fit": refit} | how
+            "fit": refit_fit} | how
 
 
 def _within(values: dict, old: dict, errors: dict, spread: float) -> bool:
