@@ -13,8 +13,9 @@ samples carry the nominal mesh's discretisation error, which is then subtracted 
 candidates are fitted; ``--no-mesh-correction`` to compare), and the benchmark prints:
 
 * the confusion table: true effect × named explanation (or verdict);
-* parameter recovery: the fitted value on the nominal mesh and, where the diagnosis
-  refitted its best explanation on the refined mesh, there; the error against the truth;
+* parameter recovery: the first fit on the nominal mesh and the value of the
+  explanation's own mesh check (refitted with its own mesh correction); the error
+  against the truth;
 * RMS residual before and after against the noise;
 * the wall time and simulations per diagnosis (issue goal: a 31 × 9 model, 40 frames,
   the whole library in under 2 minutes on 2 cores).
@@ -94,7 +95,8 @@ def run_case(case: ConcealedCase, model: Path, frames, plugins, correction: bool
             if cand not in fit.name.split(" + ") or k not in fit.values:
                 continue
             coarse = fit.values[k]
-            fine = d.mesh["values"].get(k) if d.mesh else None
+            adopted = d.mesh is not None and d.mesh.get("adopted", True)
+            fine = d.mesh["values"].get(k) if adopted else None
             recovery[key] = {"true": true, "coarse": coarse, "error": fit.errors.get(k),
                              "refined": fine,
                              "coarse_rel": coarse / true - 1 if true else coarse,
@@ -132,7 +134,7 @@ def report(rows: list[dict]) -> str:
     out.append(f"correct: {n_ok} / {len(rows)}")
     out.append("")
     out.append(f"{'case':22s} {'verdict':20s} {'named':28s} ok  distinct  "
-               f"{'RMS before':>10s} {'after':>7s} {'refined':>7s} {'σ est':>6s} "
+               f"{'RMS before':>10s} {'after':>7s} {'verified':>8s} {'σ est':>6s} "
                f"{'disc.':>11s} {'sims':>5s} {'wall':>7s}")
     for r in rows:
         ra = r["rms_after_refined"]
@@ -140,20 +142,21 @@ def report(rows: list[dict]) -> str:
         out.append(f"{r['case']:22s} {r['verdict']:20s} {str(r['said'])[:28]:28s} "
                    f"{'yes' if r['correct'] else 'NO ':3s} {str(r['distinguishable']):8s} "
                    f"{r['rms_before']:10.4f} {r['rms_after']:7.4f} "
-                   f"{ra:>7s} {r['noise']:6.4f} "
+                   f"{ra:>8s} {r['noise']:6.4f} "
                    f"{str(r['discretisation']):>11s} {r['simulations']:5d} "
                    f"{r['wall_s']:6.1f}s")
         if r["rivals"]:
             out.append(f"{'':22s}   cannot tell apart from: {', '.join(r['rivals'])}")
     out.append("")
-    out.append("Parameter recovery (true; fitted on the nominal mesh ± 1σ; refitted on the "
-               "2× refined mesh)")
+    out.append("Parameter recovery (true; the first fit on the nominal mesh ± 1σ; the "
+               "explanation's mesh check: refitted with its own mesh correction, or on the "
+               "2× mesh with --no-mesh-correction)")
     for r in rows:
         for key, v in r["recovery"].items():
             err = "—" if v["error"] is None else f"{v['error']:.2g}"
             fine = "—" if v["refined"] is None else f"{v['refined']:.4g}"
             out.append(f"  {r['case']:22s} {key:34s} true {v['true']:<8.4g} nominal mesh "
-                       f"{v['coarse']:.4g} ± {err} ({_pct(v['coarse_rel'])}); refined "
+                       f"{v['coarse']:.4g} ± {err} ({_pct(v['coarse_rel'])}); checked "
                        f"{fine} ({_pct(v['refined_rel'])})")
     walls = [r["wall_s"] for r in rows]
     out.append("")
@@ -165,7 +168,7 @@ def report(rows: list[dict]) -> str:
     within = [abs(v["refined_rel"] if v["refined_rel"] is not None else v["coarse_rel"]) < 0.1
               for r in rows for v in r["recovery"].values()]
     to_noise = [r["rms_after"] <= 1.5 * NOISE for r in rows if r["truth"] != "none"]
-    out.append(f"parameters within 10% (refined value where refitted): {sum(within)} / "
+    out.append(f"parameters within 10% (the mesh check's value where made): {sum(within)} / "
                f"{len(within)}; RMS after ≤ 1.5 × noise ({1.5 * NOISE:.3g} mm): "
                f"{sum(to_noise)} / {len(to_noise)} effect cases")
     return "\n".join(out)
