@@ -339,12 +339,16 @@ def discretisation_check(ctx: ModelContext, simulator: Simulator, rec: Recording
     return check
 
 
+def _affordable(data: dict) -> bool:
+    """Whether the model refined 4× stays within :data:`FINE_LIMIT` nodes."""
+    return math.prod(4 * (n - 1) + 1 for n in data["mesh"]["nodes"]) <= FINE_LIMIT
+
+
 def _refine_levels(data: dict, first, simulator: Simulator, sigma: float,
                    levels: int | None = None, corrected: bool = True) -> DiscretisationCheck:
     """The model of ``data`` (its run on its own mesh: ``first``) refined 2× and, while
     the markers still move by more than :data:`CONVERGED` σ and it is affordable, 4×."""
-    affordable = math.prod(4 * (n - 1) + 1 for n in data["mesh"]["nodes"]) <= FINE_LIMIT
-    n_levels = levels or (3 if affordable else 2)
+    n_levels = levels or (3 if _affordable(data) else 2)
     factors = [1, 2, 4][:max(2, min(n_levels, 3))]
     check = DiscretisationCheck([list(data["mesh"]["nodes"])], [first])
     for f in factors[1:]:
@@ -392,8 +396,8 @@ def _discretisation_verdict(check: DiscretisationCheck, noise: NoiseEstimate, n:
 
 #: defect-correction rounds of the explanation's own mesh check: each re-simulates it at
 #: the latest values on the refined meshes and refits; they stop once the values hold
-#: (within a tenth of a standard error or 2%). Rounds
-#: after the first refine 2× only and extrapolate with the order the first one observed
+#: (within a tenth of a standard error or 2%). The first round refines 2× and 4× (when
+#: affordable), later rounds 2× only, extrapolating with the order the first observed
 #: (the 4× mesh costs the most)
 OWN_CORRECTION_ROUNDS = 6
 #: a verified refit whose RMS is more than this times the first fit's is not adopted
@@ -420,7 +424,11 @@ def mesh_check(best: Fit, ctx: ModelContext, simulator: Simulator, obs: Observat
     # few Gauss-Newton iterations need several times that
     budget = budget or 6 * (len(best.values) + 1)
     if correct:
-        refit, values, sims, order, levels = best, best.values, 0, None, None
+        # the first round runs every level the nominal's check could (a corner singularity
+        # may move the markers little from 1× to 2× and much from 2× to 4×); later rounds
+        # refine 2× only when the first observed a regular order to extrapolate with
+        levels = 3 if _affordable(ctx.data) else 2
+        refit, values, sims, order = best, best.values, 0, None
         for rounds in range(1, OWN_CORRECTION_ROUNDS + 1):
             fitted = best.candidate.apply(copy.deepcopy(ctx.data), values, ctx)
             first = simulator.run(fitted, corrected=False)
@@ -431,7 +439,7 @@ def mesh_check(best: Fit, ctx: ModelContext, simulator: Simulator, obs: Observat
             check.assess(ctx.recording, obs, noise, order)
             if check.reference is None:
                 return None
-            if levels is None and check.order is not None:
+            if order is None and check.order is not None:
                 order, levels = check.order, 2
             state = simulator.correction_state()
             simulator.correct_towards(check.reference, fitted, check.corrections())
