@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import os
 import random
+import shutil
 import signal
 import struct
 import subprocess
@@ -198,13 +199,26 @@ def test_ctrl_c_stops_the_workers_and_leaves_a_resumable_record(tmp_path, plugin
                           output=tmp_path / "reference" / "runs" / "small.h5").output
     out = tmp_path / "runs" / "small.h5"
     journal = RunJournal(out).dir
-    proc = subprocess.Popen([str(STUDYCTL), "run", "small.toml", "--executor", "processes",
-                             "--workers", "2"], cwd=tmp_path, stdout=subprocess.DEVNULL,
-                            stderr=subprocess.PIPE, text=True, start_new_session=True)
-    t0 = time.monotonic()
-    while proc.poll() is None and _records(journal) < 6 and time.monotonic() - t0 < 120:
-        time.sleep(0.01)
-    os.killpg(proc.pid, signal.SIGINT)
+    for attempt in range(3):
+        # a run that ends before the interrupt lands (a fast or an idle machine) proves
+        # nothing: start again from scratch, at most three times
+        proc = subprocess.Popen([str(STUDYCTL), "run", "small.toml", "--executor",
+                                 "processes", "--workers", "2"], cwd=tmp_path,
+                                stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
+                                start_new_session=True)
+        t0 = time.monotonic()
+        while proc.poll() is None and _records(journal) < 6 and time.monotonic() - t0 < 120:
+            time.sleep(0.01)
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGINT)
+            break
+        proc.communicate(timeout=120)
+        out.unlink(missing_ok=True)
+        for leftover in out.parent.glob(out.name + "*"):
+            if leftover.is_dir():
+                shutil.rmtree(leftover)
+            else:
+                leftover.unlink()
     _, err = proc.communicate(timeout=120)
     assert proc.returncode == 130, err
     assert "interrupted: the record is resumable" in err and "Traceback" not in err
