@@ -202,10 +202,13 @@ def test_ctrl_c_stops_the_workers_and_leaves_a_resumable_record(tmp_path, plugin
     for attempt in range(3):
         # a run that ends before the interrupt lands (a fast or an idle machine) proves
         # nothing: start again from scratch, at most three times
+        # as from a terminal: SIGINT at its default (a shell that starts a job in the
+        # background hands it SIGINT ignored, and Python then leaves it ignored)
         proc = subprocess.Popen([str(STUDYCTL), "run", "small.toml", "--executor",
                                  "processes", "--workers", "2"], cwd=tmp_path,
                                 stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True,
-                                start_new_session=True)
+                                start_new_session=True,
+                                preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL))
         t0 = time.monotonic()
         while proc.poll() is None and _records(journal) < 6 and time.monotonic() - t0 < 120:
             time.sleep(0.01)
