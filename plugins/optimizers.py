@@ -119,7 +119,7 @@ NEAR = 200
 
 class NewtonScalar(Optimizer):
     name = "newton_scalar"
-    description = "Newton on D − T with exact derivatives, safeguarded secant on dJ/dx at a touching minimum"
+    description = "Newton on D − T with exact derivatives; tangent cuts (or a secant on dJ/dx) at a touching minimum"
     max_variables = 1
 
     defaults = {"xtol": 1e-4, "max_evaluations": 30}
@@ -134,7 +134,7 @@ class NewtonScalar(Optimizer):
         predicted = None                  # r the last cut predicted at its point
         for _ in range(self.max_evaluations):
             ev = problem.evaluate([x], gradient=True)
-            r = float(ev.metrics[0] if ev.metrics is not None else ev.metric) - problem.target
+            r = ev.metric - problem.target
             dr = float(np.asarray(ev.jacobian)[0, 0])
             g = float(ev.gradient[0])
             if g == 0.0 or r == 0.0:

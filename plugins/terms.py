@@ -56,9 +56,9 @@ import numpy as np
 
 import fourdp
 from fourdp.errors import UserError
-from fourdp.fe.contact import (bodies, boundary_node_segments, boundary_segments, cylinder_gap,
-                               node_obstacle, node_segment_pairs, node_segment_penalty,
-                               plane_gap)
+from fourdp.fe.contact import (bodies, boundary_edges, boundary_node_segments,
+                               boundary_segments, cylinder_gap, node_obstacle,
+                               node_segment_pairs, node_segment_penalty, plane_gap)
 from fourdp.fe.terms import Term
 
 
@@ -486,45 +486,6 @@ class RigidPlane(_Obstacle):
             return 0.0
         return float(foundation_energy(xe, self.point, self.normal,
                                        self.foundation * self.width)[0].sum())
-
-
-def boundary_edges(mesh) -> np.ndarray:
-    """A 2D mesh's boundary edges (ne, order + 1), each an element edge's nodes in
-    order along it (vertex, mid-node(s), vertex), oriented with the body on the left
-    (counter-clockwise round the part): a face's outward normal is its tangent turned
-    clockwise."""
-    if mesh.dim != 2:
-        raise UserError("boundary edges are implemented in 2D only")
-    fam = mesh.family
-    ref = fam.ref_nodes
-    c = ref.mean(axis=0)
-    rad = np.linalg.norm(ref - c, axis=1)
-    perim = np.flatnonzero(rad > 1e-9 * rad.max())
-    perim = perim[np.argsort(np.arctan2(ref[perim, 1] - c[1], ref[perim, 0] - c[0]))]
-    lo, hi = ref.min(axis=0), ref.max(axis=0)
-    # a vertex of the reference cell: no coordinate strictly inside (quads) / a corner
-    # of the triangle (simplex: every perimeter node of a linear triangle)
-    vertex = np.array([fam.simplex or bool(np.all((np.abs(ref[i] - lo) < 1e-9) |
-                                                   (np.abs(ref[i] - hi) < 1e-9)))
-                       for i in perim])
-    perim = np.roll(perim, -int(np.flatnonzero(vertex)[0]))
-    order = fam.order
-    n_edges = perim.size // order
-    local = np.array([[perim[(k * order + j) % perim.size] for j in range(order + 1)]
-                      for k in range(n_edges)])                       # (edges, order + 1)
-    edges = mesh.conn[:, local].reshape(-1, order + 1)                # every element's
-    owner = np.repeat(np.arange(mesh.n_elements), n_edges)
-    key = np.sort(edges[:, [0, -1]], axis=1)
-    _, inverse, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
-    outer = counts[inverse.ravel()] == 1
-    edges, owner = edges[outer], owner[outer]
-    # counter-clockwise in the reference is so in the part only where det J > 0
-    X = mesh.X
-    t = X[edges[:, -1]] - X[edges[:, 0]]
-    w = X[mesh.conn].mean(axis=1)[owner] - X[edges[:, 0]]
-    flip = t[:, 0] * w[:, 1] - t[:, 1] * w[:, 0] < 0
-    edges[flip] = edges[flip][:, ::-1]
-    return np.ascontiguousarray(edges, dtype=np.int64)
 
 
 #: 3-point Gauss–Legendre on [−1, 1]: exact for the degree-5 integrand δ² (x_ξ·t) of a

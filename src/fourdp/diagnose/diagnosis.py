@@ -335,8 +335,6 @@ def diagnose(model_path: str | Path, recording: str | Path | Recording,
         final = (mesh or {}).pop("fit", None)
     elif best is None:
         mesh = final = None
-    if mesh is None or mesh.get("method") != "own mesh correction":
-        final = None                  # a refit on another mesh: reported beside, not instead
     verdict = _verdict(best, ranking, nominal, est, disc, ctx, sim, mesh, model_error)
     verdict.limits = data_limits(rec, est, ranking, best)
     after = None

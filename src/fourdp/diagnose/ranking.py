@@ -418,7 +418,8 @@ def mesh_check(best: Fit, ctx: ModelContext, simulator: Simulator, obs: Observat
     by its own error towards their Richardson limit (a defect-correction iteration, warm
     start). Without (``--no-mesh-correction``: the mesh is taken as it is) it is refitted
     on the mesh refined 2×. ``converged`` when every value moved by less than
-    max(2 standard errors, 2%); ``fit`` the refit (a :class:`Fit`, not JSON). None when a
+    max(2 standard errors, 2%); ``fit`` the verified refit that replaces the first fit
+    (a :class:`Fit`, not JSON; None without correction or when not adopted). None when a
     model does not solve."""
     # simulations per refit: a finite-difference jacobian costs one per parameter, so a
     # few Gauss-Newton iterations need several times that
@@ -467,17 +468,15 @@ def mesh_check(best: Fit, ctx: ModelContext, simulator: Simulator, obs: Observat
         how = {"method": "refined mesh"}
     if refit.simulated is None:
         return None
-    if correct and refit.rms > VERIFIED_WORSE * best.rms:
+    adopted = correct and refit.rms <= VERIFIED_WORSE * best.rms
+    if correct and not adopted:
         # the verification made the fit worse: its reference is not to be trusted (a
         # mesh that does not converge regularly), so the first fit stays the reported one
         how |= {"adopted": False, "rms_first_mm": best.rms}
-        refit_fit = None
-    else:
-        refit_fit = refit
     return {"nodes": nodes, "values": refit.values, "errors": refit.errors,
             "rms_mm": refit.rms, "simulations": refit.simulations,
             "converged": _within(refit.values, best.values, best.errors, 2.0),
-            "fit": refit_fit} | how
+            "fit": refit if adopted else None} | how
 
 
 def _within(values: dict, old: dict, errors: dict, spread: float) -> bool:

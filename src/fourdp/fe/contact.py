@@ -110,6 +110,42 @@ def boundary_segments(mesh) -> np.ndarray:
     return np.ascontiguousarray(seg, dtype=np.int64)
 
 
+def boundary_edges(mesh) -> np.ndarray:
+    """A 2D mesh's boundary edges (ne, order + 1), each an element edge's nodes in order
+    along it (vertex, mid-node(s), vertex), oriented with the body on the left
+    (counter-clockwise round the part): a face's outward normal is its tangent turned
+    clockwise. :func:`boundary_segments` are their straight pieces."""
+    if mesh.dim != 2:
+        raise UserError("boundary edges are implemented in 2D only")
+    fam = mesh.family
+    ref = fam.ref_nodes
+    perim = _perimeter(fam)
+    lo, hi = ref.min(axis=0), ref.max(axis=0)
+    # a vertex of the reference cell: no coordinate strictly inside (quads) / a corner
+    # of the triangle (simplex: every perimeter node of a linear triangle)
+    vertex = np.array([fam.simplex or bool(np.all((np.abs(ref[i] - lo) < 1e-9) |
+                                                   (np.abs(ref[i] - hi) < 1e-9)))
+                       for i in perim])
+    perim = np.roll(perim, -int(np.flatnonzero(vertex)[0]))
+    order = fam.order
+    n_edges = perim.size // order
+    local = np.array([[perim[(k * order + j) % perim.size] for j in range(order + 1)]
+                      for k in range(n_edges)])                       # (edges, order + 1)
+    edges = mesh.conn[:, local].reshape(-1, order + 1)                # every element's
+    owner = np.repeat(np.arange(mesh.n_elements), n_edges)
+    key = np.sort(edges[:, [0, -1]], axis=1)
+    _, inverse, counts = np.unique(key, axis=0, return_inverse=True, return_counts=True)
+    outer = counts[inverse.ravel()] == 1
+    edges, owner = edges[outer], owner[outer]
+    # counter-clockwise in the reference is so in the part only where det J > 0
+    X = mesh.X
+    t = X[edges[:, -1]] - X[edges[:, 0]]
+    w = X[mesh.conn].mean(axis=1)[owner] - X[edges[:, 0]]
+    flip = t[:, 0] * w[:, 1] - t[:, 1] * w[:, 0] < 0
+    edges[flip] = edges[flip][:, ::-1]
+    return np.ascontiguousarray(edges, dtype=np.int64)
+
+
 def bodies(mesh) -> np.ndarray:
     """The body (connected component of the elements) of every node (nn,), numbered
     from 0 in node order."""

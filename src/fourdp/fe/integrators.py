@@ -65,10 +65,10 @@ def term_couplings(model) -> list[np.ndarray] | None:
     return groups
 
 
-def _group_dofs(groups: list[np.ndarray], dim: int, width: int) -> np.ndarray:
-    """The coupled groups' dofs as rows padded with −1 to at least ``width``: what the
-    numbering and the envelope see as extra elements."""
-    size = max([width] + [g.size * dim for g in groups])
+def _group_dofs(groups: list[np.ndarray], dim: int) -> np.ndarray:
+    """The coupled groups' dofs as rows padded with −1: what the numbering and the
+    envelope see as extra elements."""
+    size = max([g.size * dim for g in groups], default=0)
     out = np.full((len(groups), size), -1, np.int64)
     for k, g in enumerate(groups):
         out[k, :g.size * dim] = (g[:, None] * dim + np.arange(dim)).ravel()
@@ -136,10 +136,10 @@ def _band_structure(model, free, order, gmap, condense: bool, group_dofs) -> dic
 #: spacing of an element (a strain change of about that) from where it was taken and the
 #: iteration contracts by THETA_REFRESH; Fig. 2(b): 125 factorisations in 168 iterations
 #: instead of 156 in 156, final shape within 4e-9 mm, output frames within 6e-6 mm, 1.15×
-#: faster (bench/forward.py). Off by default: a model with a physics term runs on the
-#: sparse path with full Newton, and an inactive term must leave the result as it is to
-#: round-off (tests/diagnose/test_candidates.py: a floor far below the part, 1e-6 mm) —
-#: with modified Newton on one path only the two differ by the Newton tolerance (6.5e-6)
+#: faster (bench/forward.py). Off by default: an inactive term must leave the result as
+#: it is to round-off (tests/diagnose/test_candidates.py: a floor far below the part,
+#: 1e-6 mm), and a model whose terms keep it on the sparse path (full Newton) would then
+#: differ from the same model without them by the Newton tolerance (6.5e-6 mm)
 MODIFIED_NEWTON_BAND = False
 DU_REUSE = 0.02
 
@@ -268,8 +268,7 @@ class _Implicit:
         # of the elements and the terms' groups)
         self.engine = "band" if isinstance(self.linear, linsolve.BandLDLT) and \
             not self.ncon and couplings is not None else "sparse"
-        group_dofs = _group_dofs(couplings or [], self.dim, model.edofs.shape[1]) \
-            if self.engine == "band" else np.zeros((0, 0), np.int64)
+        group_dofs = _group_dofs((couplings or []) if self.engine == "band" else [], self.dim)
         band_key = ("band engine", self.free.tobytes(), CONDENSE, group_dofs.tobytes())
         edofs = _with_groups(model.edofs, group_dofs)
         ed_num = np.where(edofs >= 0, gmap[np.maximum(edofs, 0)], -1)
@@ -576,11 +575,10 @@ class _Implicit:
         triangle; a term whose triplets leave the groups it declared is a plugin bug."""
         r, c = self.term_rows[rows], self.term_rows[cols]
         env = self.envelope
+        condensed = ((r == -2) | (c == -2)) & (vals != 0)
         lower = (r >= c) & (c >= 0)
         r, c, v = r[lower], c[lower], vals[lower]
-        outside = c < env.first[r]
-        if np.any(((self.term_rows[rows] == -2) | (self.term_rows[cols] == -2)) & (vals != 0)) \
-                or np.any(outside & (v != 0)):
+        if np.any(condensed) or np.any((c < env.first[r]) & (v != 0)):
             names = ", ".join(sorted({t.kind or type(t).__name__ for t in self.model.terms}))
             raise RuntimeError(f"a term's tangent ({names}) couples dofs outside the "
                                "groups its couplings() declared")
