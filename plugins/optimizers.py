@@ -48,12 +48,10 @@ bounds, so a length in mm and a fraction weigh alike.
 from __future__ import annotations
 
 import numpy as np
-from scipy import optimize
 
 import fourdp
 from fourdp.design import Optimizer, Outcome
 from fourdp.errors import UserError
-from fourdp.study.executors import make_executor
 
 
 class BoundedScalar(Optimizer):
@@ -64,6 +62,7 @@ class BoundedScalar(Optimizer):
     defaults = {"xtol": 1e-4, "max_evaluations": 500}
 
     def run(self, problem) -> Outcome:
+        from scipy import optimize
         (lo, hi), = problem.bounds
         res = optimize.minimize_scalar(lambda x: problem.objective([x]), bounds=(lo, hi),
                                        method="bounded",
@@ -83,6 +82,7 @@ class BracketRoot(Optimizer):
         return (ev.signed if self.signed else ev.metric) - problem.target
 
     def run(self, problem) -> Outcome:
+        from scipy import optimize
         (lo, hi), = problem.bounds
         r_lo, r_hi = self._residual(problem, lo), self._residual(problem, hi)
         if r_lo == 0.0 or r_hi == 0.0:
@@ -208,6 +208,7 @@ class NelderMead(Optimizer):
     defaults = {"xtol": 1e-4, "ftol": 1e-10, "max_evaluations": 400}
 
     def run(self, problem) -> Outcome:
+        from scipy import optimize
         res = optimize.minimize(problem.objective, problem.x0, method="Nelder-Mead",
                                 bounds=problem.bounds,
                                 options=dict(xatol=self.xtol, fatol=self.ftol,
@@ -234,6 +235,7 @@ class LBFGSB(Optimizer):
     defaults = {"ftol": 1e-12, "gtol": 1e-9, "max_evaluations": 200}
 
     def run(self, problem) -> Outcome:
+        from scipy import optimize
         box = _Scaled(problem)
 
         def fun(z):
@@ -255,6 +257,7 @@ class SLSQP(Optimizer):
     defaults = {"ftol": 1e-12, "max_evaluations": 100}
 
     def run(self, problem) -> Outcome:
+        from scipy import optimize
         box = _Scaled(problem)
         n_obj = problem.targets.size
 
@@ -287,6 +290,7 @@ class LeastSquares(Optimizer):
         """J = Σ r_i², r_i = (D_i − T_i)/s_i — or a metric's own residuals (the signed
         distances of shape_distance's points) when its target is 0: the sensitivities give
         their jacobian, so Gauss–Newton needs no second derivatives."""
+        from scipy import optimize
         box = _Scaled(problem)
         n = problem.targets.size
 
@@ -321,6 +325,7 @@ class _Population(Optimizer):
         return np.array([e.objective for e in evs])
 
     def mapper(self):
+        from fourdp.study.executors import make_executor
         return make_executor(self.executor, self.workers or None).mapper()
 
 
@@ -360,6 +365,7 @@ class DifferentialEvolution(_Population):
                 "executor": "processes", "workers": 0}
 
     def run(self, problem) -> Outcome:
+        from scipy import optimize
         box = _Scaled(problem)
         n = box.z0.size
         size = self.population * n

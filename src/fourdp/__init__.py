@@ -17,25 +17,22 @@ tested doctest): a 20 mm strip of hydrogel (top) on TPU (bottom) whose gel swell
 20.15
 """
 
-from .errors import SolverError, UserError
-from .fe.constraints import History
-from .fe.mesh import Mesh, strip_mesh
-from .fe.model import Model, SolverOptions
-from .fe.terms import Term
-from .hookspecs import hookimpl
-from .materials import Material
-from .metric import Metric
-from .modelfile import ModelSpec, build_model, load_model, read_model_data
-from .plugins import plugin_manager
-from .results import Result, open_result
-
 __version__ = "0.1.0"
 
-from .study.record import open_study  # noqa: E402  (after __version__: the study records it)
+from .lazy import lazy_exports  # noqa: E402
 
-__all__ = [
-    "History", "Material", "Mesh", "Metric", "Model", "ModelSpec", "Result", "SolverError",
-    "SolverOptions", "Term", "UserError", "build_model", "hookimpl", "load_model", "open_result",
-    "open_study",
-    "plugin_manager", "read_model_data", "strip_mesh", "__version__",
-]
+#: the public names and the module each lives in: imported on first use (PEP 562), so that
+#: ``studyctl --help`` or a worker process pays only for what it touches
+_PUBLIC = {
+    "SolverError": "errors", "UserError": "errors", "History": "fe.constraints",
+    "Mesh": "fe.mesh", "strip_mesh": "fe.mesh", "Model": "fe.model",
+    "SolverOptions": "fe.model", "Term": "fe.terms", "hookimpl": "hookspecs",
+    "Material": "materials", "Metric": "metric", "ModelSpec": "modelfile",
+    "build_model": "modelfile", "load_model": "modelfile", "read_model_data": "modelfile",
+    "plugin_manager": "plugins", "Result": "results", "open_result": "results",
+    "open_study": "study.record",
+}
+
+__getattr__, __dir__ = lazy_exports(__name__, _PUBLIC)
+
+__all__ = [*_PUBLIC, "__version__"]

@@ -14,6 +14,7 @@ import json
 import traceback
 from contextlib import ExitStack
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import click
 from rich.console import Console
@@ -21,9 +22,11 @@ from rich.progress import BarColumn, Progress, TextColumn, TimeElapsedColumn
 from rich.table import Table
 
 from .errors import SolverError, UserError
-from .modelfile import ModelSpec, load_model
 from .plugin_checks import metric_value
 from .plugins import Plugins, Registry, plugin_manager
+
+if TYPE_CHECKING:
+    from .modelfile import ModelSpec
 
 EXIT_USER, EXIT_SOLVER = 2, 3
 
@@ -45,6 +48,7 @@ class App:
         return self._plugins
 
     def load(self, path: str) -> ModelSpec:
+        from .modelfile import load_model      # the FE core (numba, scipy) only when needed
         return load_model(path, self.plugins)
 
     @staticmethod

@@ -11,13 +11,16 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import h5py
 import numpy as np
-import xarray as xr
 
 from . import schema
 from .errors import UserError
+
+if TYPE_CHECKING:
+    import xarray as xr
 
 
 @dataclass
@@ -46,6 +49,12 @@ class Result:
 
     def to_xarray(self) -> xr.Dataset:
         """Dataset with dims (time, node, axis); units and long names in attrs."""
+        data, sets = self._fields()
+        return _dataset(data, self.times, self.model.mesh.dim, self._attrs(), sets)
+
+    def _fields(self) -> tuple[dict, dict]:
+        """The arrays of the record by variable name, and the names of the node and element
+        sets (the file and the Dataset are written from these)."""
         mesh = self.model.mesh
         data = {
             "position": self.positions,
@@ -66,7 +75,7 @@ class Result:
             sets[dim] = names
         if self.reactions is not None:
             data["reaction"] = self.reactions.reshape(mesh.X.shape)
-        return _dataset(data, self.times, mesh.dim, self._attrs(), sets)
+        return data, sets
 
     def _attrs(self) -> dict:
         from . import __version__
@@ -87,23 +96,25 @@ class Result:
         """Write an HDF5 file that :func:`open_result` reads back as the same Dataset."""
         path = Path(path)
         path.parent.mkdir(parents=True, exist_ok=True)
-        ds = self.to_xarray()
-        with h5py.File(path, "w") as f:
-            for k, v in ds.attrs.items():
+        data, sets = self._fields()
+        with h5py.File(path, "w") as f:       # straight from the arrays: no xarray to import
+            for k, v in self._attrs().items():
                 f.attrs[k] = v
-            f.create_dataset("time", data=ds["time"].values).attrs.update(schema.attrs("time"))
-            for name, var in ds.data_vars.items():
-                d = f.create_dataset(name, data=var.values, compression="gzip",
+            f.create_dataset("time", data=np.asarray(self.times)).attrs.update(
+                schema.attrs("time"))
+            for name, values in data.items():
+                d = f.create_dataset(name, data=np.asarray(values), compression="gzip",
                                      compression_opts=1)
                 d.attrs.update(schema.attrs(name))
-                d.attrs["dims"] = json.dumps(list(var.dims))
+                d.attrs["dims"] = json.dumps(list(schema.dims(name)))
                 if name in ("node_sets", "element_sets"):
-                    d.attrs["names"] = json.dumps(list(ds[var.dims[0]].values))
+                    d.attrs["names"] = json.dumps(sets[schema.dims(name)[0]])
         return path
 
 
 def _dataset(data: dict, times: np.ndarray, dim: int, attrs: dict,
              sets: dict | None = None) -> xr.Dataset:
+    import xarray as xr
     variables = {}
     for name, values in data.items():
         variables[name] = xr.Variable(schema.dims(name), np.asarray(values),

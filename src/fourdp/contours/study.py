@@ -51,7 +51,6 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
-from scipy import optimize
 
 from ..config import Table, load_toml
 from ..design import paths
@@ -384,6 +383,7 @@ def warm_start(spec: StudySpec, states: list[StateData], sim: Simulator) -> np.n
     temperature in closed form (θ is linear in the Green strain) for each modulus ratio,
     the ratio by a scan and a bounded 1-D search. None if the parameters are not
     per-temperature strains plus one modulus."""
+    from scipy import optimize
     params = spec.parameters
     strains = [p for p in params if p.role == "strain"]
     moduli = [p for p in params if p.role == "modulus"]
@@ -469,6 +469,7 @@ def calibrate(spec: StudySpec, train_folders, *, plugins=None, max_nfev: int | N
     """Fit the parameters on the states under ``train_folders`` — the only contours read.
 
     ``progress(dict)`` sees every evaluation (a live table)."""
+    from scipy import optimize
     t0 = time.perf_counter()
     sim = Simulator(spec, plugins)
     states = read_states(train_folders, spec.scale)

@@ -20,14 +20,17 @@ from __future__ import annotations
 
 import json
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import h5py
 import numpy as np
-import xarray as xr
 
 from .. import schema
 from ..errors import UserError
 from .problem import variable_names
+
+if TYPE_CHECKING:
+    import xarray as xr
 
 _ROWS = ("design_value", "metric", "objective", "wall_time", "steps", "newton_iterations",
          "final_position", "as_printed_position")
@@ -181,6 +184,7 @@ def write_outcome(group: h5py.Group, outcome) -> None:
 
 def read_iterations(group: h5py.Group) -> xr.Dataset:
     """One design's iterations as a Dataset (also used for each case of a study)."""
+    import xarray as xr
     attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in group.attrs.items()}
     names = json.loads(attrs["variable_names"])
     data = {}

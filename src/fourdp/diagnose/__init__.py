@@ -21,23 +21,20 @@ contours: one photo, no marker identity), :mod:`.command` (the ``diagnose`` clic
 (``fourdp_register_candidates``; the built-ins are in ``plugins/candidates.py``).
 """
 
-from .candidates import Candidate, Combination, Fit, ModelContext, Parameter, fit
-from .diagnosis import Diagnosis, Verdict, diagnose
-from .markers import MarkerMap, map_markers
-from .recording import Recording, read_recording
-from .residuals import Location, NoiseEstimate, Observations, Simulator, estimate_noise, locate
-from .synthetic import strip_markers, synthesize
+from ..lazy import lazy_exports
 
-__all__ = [
-    "Candidate", "Combination", "Diagnosis", "Fit", "Location", "MarkerMap", "ModelContext",
-    "NoiseEstimate", "Observations", "Parameter", "Recording", "Simulator", "Verdict",
-    "diagnose", "estimate_noise", "fit", "locate", "map_markers", "read_recording",
-    "strip_markers", "synthesize", "write_report",
-]
-
-
-def __getattr__(name):
-    if name == "write_report":            # matplotlib only when a report is written
-        from .report import write_report
-        return write_report
-    raise AttributeError(name)
+#: the public names and their modules, imported on first use (``studyctl --help`` loads the
+#: ``diagnose`` command without the FE core; a report without matplotlib until written)
+_PUBLIC = {
+    **dict.fromkeys(("Candidate", "Combination", "Fit", "ModelContext", "Parameter", "fit"),
+                    "candidates"),
+    **dict.fromkeys(("Diagnosis", "Verdict", "diagnose"), "diagnosis"),
+    **dict.fromkeys(("MarkerMap", "map_markers"), "markers"),
+    **dict.fromkeys(("Recording", "read_recording"), "recording"),
+    **dict.fromkeys(("Location", "NoiseEstimate", "Observations", "Simulator",
+                     "estimate_noise", "locate"), "residuals"),
+    **dict.fromkeys(("strip_markers", "synthesize"), "synthetic"),
+    "write_report": "report",
+}
+__getattr__, __dir__ = lazy_exports(__name__, _PUBLIC)
+__all__ = sorted(_PUBLIC)

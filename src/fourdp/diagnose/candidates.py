@@ -36,8 +36,6 @@ from dataclasses import dataclass, field
 from typing import ClassVar
 
 import numpy as np
-from scipy.optimize import least_squares
-from scipy.stats import qmc
 
 from ..plugin_checks import candidate_apply, candidate_parameters
 from .residuals import Observations, Simulated, Simulator, rms
@@ -382,6 +380,7 @@ def _global_starts(k: int, scan: int) -> list[np.ndarray]:
     """The coarse global phase: one parameter, a scan of its range; more, the diagonal
     and a few quasi-random (Halton) points in the interior of the box, so that a valley
     away from the diagonal is not missed."""
+    from scipy.stats import qmc
     if k == 1:
         return [np.full(1, g) for g in np.linspace(0.1, 0.9, scan)]
     out = [np.full(k, g) for g in np.linspace(0.1, 0.9, max(scan - 1, 1))]
@@ -392,6 +391,7 @@ def _global_starts(k: int, scan: int) -> list[np.ndarray]:
 def _descend(f: Objective, z0: np.ndarray, budget: int):
     """Bounded trust-region least squares from z0; returns (z, jacobian, message).
     Raises :class:`_Budget` when the budget runs out."""
+    from scipy.optimize import least_squares
     k = z0.size
     # a start on the bound would make the forward difference leave the box
     z0 = np.clip(z0, 1e-3, 1 - 1e-3)

@@ -27,7 +27,6 @@ import math
 from dataclasses import dataclass, field
 
 import numpy as np
-from scipy import stats
 
 from ..modelfile import build_model
 from .candidates import Candidate, Combination, Fit, ModelContext, fit
@@ -107,6 +106,7 @@ def heldout_scores(h: dict, noise: NoiseEstimate) -> dict:
 
 def _p_noise(chi2: float, n: int, noise: NoiseEstimate) -> float:
     """P(a residual this large | noise alone): χ²/n against F(n, dof of σ̂)."""
+    from scipy import stats
     if noise.dof >= 10 ** 8:
         return float(stats.chi2.sf(chi2, n))
     return float(stats.f.sf(chi2 / n, n, noise.dof))

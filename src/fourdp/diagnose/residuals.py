@@ -27,7 +27,6 @@ import time as _time
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import stats
 
 from ..errors import SolverError
 from ..modelfile import build_model
@@ -351,6 +350,7 @@ def _mean_test(rec: Recording, r: np.ndarray, s2: float) -> tuple[float, int]:
 def _p_value(F: float, terms: int, ndof: int) -> float:
     """P(F' > F) for F' = (χ²_terms / terms) / (σ̂² / σ²), σ̂² with ``ndof`` degrees of
     freedom (χ² alone when σ is given)."""
+    from scipy import stats
     if ndof >= 10 ** 8:
         return float(stats.chi2.sf(F * terms, terms))
     return float(stats.f.sf(F, terms, ndof))
@@ -414,6 +414,7 @@ class Group:
 
 
 def _group(name: str, values: np.ndarray, sigma: float, detail: str = "") -> Group:
+    from scipy import stats
     v = np.asarray(values, float)
     v = v[np.isfinite(v)]
     n = v.size

@@ -32,7 +32,6 @@ from dataclasses import dataclass
 import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
-from scipy.integrate import RK23
 
 from .. import plugin_checks
 from ..errors import SolverError, UserError
@@ -799,6 +798,7 @@ def _quadratic(ts, ys, t):
 # --- paper: explicit RK23 with Baumgarte-stabilised multipliers -------------------------
 
 def _paper(model, times, opt, progress):
+    from scipy.integrate import RK23
     wall0 = _time.perf_counter()
     ndof = model.mesh.n_dofs
     dim = model.mesh.dim

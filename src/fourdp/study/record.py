@@ -38,10 +38,10 @@ import json
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 import h5py
 import numpy as np
-import xarray as xr
 
 from .. import schema
 from ..atomic import replacing
@@ -51,6 +51,9 @@ from ..errors import UserError
 from .journal import RunJournal
 from .manifest import FORMAT, check_manifest
 from .sweep import Axis
+
+if TYPE_CHECKING:
+    import xarray as xr
 
 FORMAT_VERSION = 1
 STATUSES = ("pending", "running", "done", "failed")
@@ -334,6 +337,7 @@ def open_study(path: str | Path) -> xr.Dataset:
 
 
 def to_dataset(record: StudyRecord) -> xr.Dataset:
+    import xarray as xr
     m = record.manifest
     axes = record.axes
     dims = tuple(a.name for a in axes)
