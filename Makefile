@@ -25,10 +25,12 @@ demo: $(STAMP)
 	$(VENV)/bin/studyctl run studies/table1.toml || [ $$? -eq 4 ]
 	$(VENV)/bin/studyctl table runs/table1.h5 --csv runs/table1.csv --markdown runs/table1.md
 
-# The whole suite, then the kernel tests again with the JIT off, so that the kernels'
-# Python source is what the NumPy references check (a numba miscompile would differ).
+# The whole suite (one worker process per core, pytest-xdist; the slow tests are handed
+# out first-come so that no core idles at the end), then the kernel tests again with the
+# JIT off, so that the kernels' Python source is what the NumPy references check (a numba
+# miscompile would differ).
 test: $(STAMP)
-	$(PY) -m pytest -q
+	$(PY) -m pytest -q -n auto --dist worksteal
 	NUMBA_DISABLE_JIT=1 $(PY) -m pytest -q tests/fe/test_kernels.py tests/fe/test_contact.py
 
 bench: $(STAMP)

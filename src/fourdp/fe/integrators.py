@@ -4,7 +4,7 @@ Two integrators see the same model:
 
 ``implicit`` (default)
     Variable-step BDF2 (BDF1 on the first step) with Newton on the consistent tangent and
-    a sparse LU of the bordered system [[K, A], [Aᵀ, 0]]; small systems without ties or
+    a sparse LU of the bordered system [[K, A], [Aᵀ, 0]]; 2D systems without ties or
     with terms that declare their couplings run on the band engine instead (residual and
     tangent in one serial pass, written straight into the envelope of an LDLᵀ:
     :func:`band_engine_fits`). Quasi-static (viscosity only,
@@ -41,9 +41,18 @@ from .assembly import Pattern
 
 
 #: the band engine (linsolve ``band`` with residual and tangent assembled in one pass
-#: straight into its envelope) replaces ``auto``'s choice where that is ``superlu_rcm``,
-#: SuperLU's band factorisation of small 2D systems; False keeps the sparse path there
+#: straight into its envelope) replaces ``auto``'s sparse choice for 2D systems that fit
+#: (:func:`band_engine_fits`); False keeps the sparse path everywhere
 BAND_ENGINE = True
+
+#: up to how many unknowns a 2D system runs on the band engine. Measured on the diagnosis
+#: benchmark's strip refined 1×, 2×, 4×, 8× (31 × 9 → 241 × 65, 555 → 31 k unknowns; same
+#: steps, iterations and shapes): the engine against the sparse path's ``auto`` (SuperLU,
+#: RCM band then minimum degree) ×1.0, ×5.1, ×4.4, ×3.6 — the one pass and the condensed
+#: envelope beat SuperLU's fill-reducing order wherever it was tried. Beyond, PARDISO
+#: (``auto``'s choice from 30 k when installed) or minimum degree keep the sparse path
+#: above 30 k, where the band engine was not measured against PARDISO.
+BAND_ENGINE_MAX_2D = 30_000
 
 
 #: the band engine condenses, inside each element, the free dofs of nodes no other element
@@ -144,12 +153,12 @@ DU_REUSE = 0.02
 
 
 def band_engine_fits(model, n: int, ncon: int, couplings) -> bool:
-    """Whether ``auto`` runs this system on the band engine: small (where ``auto``'s sparse
-    strategy would be ``superlu_rcm``), no ties (a bordered matrix needs pivoting) and
+    """Whether ``auto`` runs this system on the band engine: 2D below
+    :data:`BAND_ENGINE_MAX_2D` unknowns, no ties (a bordered matrix needs pivoting) and
     physics terms only that declare their ``couplings`` (:func:`term_couplings`: symmetric
     tangents whose groups the envelope is widened to hold)."""
     return BAND_ENGINE and not ncon and couplings is not None and \
-        linsolve.choose(n, model.mesh.dim) == "superlu_rcm"
+        model.mesh.dim == 2 and n < BAND_ENGINE_MAX_2D
 
 
 def integrate(model, times: np.ndarray, options, progress=None, observer=None,
