@@ -30,9 +30,10 @@ errors come from the Jacobian at the optimum, cov = (JᵀJ)⁻¹ · max(1, χ²/
 from __future__ import annotations
 
 import copy
+import functools
 import math
 import time as _time
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from typing import ClassVar
 
 import numpy as np
@@ -284,6 +285,7 @@ class Objective:
         self.cache: dict[tuple, tuple[np.ndarray, Simulated | None, dict]] = {}
         self.best: tuple[float, np.ndarray] | None = None
         self.runs = 0
+        self._remote: set[tuple] = set()     # keys a worker simulated (its model is there)
 
     def values(self, z) -> dict[str, float]:
         return {p.name: p.from_unit(zi) for p, zi in zip(self.params, z)}
@@ -299,17 +301,67 @@ class Objective:
             if self.runs >= self.budget:
                 raise _Budget()
             self.runs += 1
-            data = self.tables(z)
-            sim = self.simulator.run(data)
-            if sim is None:       # the solver failed: worse than anything it could reach
-                res = np.full(self.obs.n, 1e3)
-            else:
-                res = self.obs.residual(sim.markers) / self.sigma
-            self.cache[key] = (res, sim, data)
-            chi2 = float(res @ res)
-            if self.best is None or chi2 < self.best[0]:
-                self.best = (chi2, z.copy())
+            self._store(z, self._evaluate(z))
         return self.cache[key][0]
+
+    def _evaluate(self, z) -> tuple[np.ndarray, Simulated | None, dict]:
+        data = self.tables(z)
+        sim = self.simulator.run(data)
+        if sim is None:           # the solver failed: worse than anything it could reach
+            return np.full(self.obs.n, 1e3), None, data
+        return self.obs.residual(sim.markers) / self.sigma, sim, data
+
+    def _store(self, z, entry) -> None:
+        self.cache[_key(z)] = entry
+        chi2 = float(entry[0] @ entry[0])
+        if self.best is None or chi2 < self.best[0]:
+            self.best = (chi2, z.copy())
+
+    def prefetch(self, zs) -> None:
+        """Simulate the points of ``zs`` not yet known all at once, over the simulator's
+        workers (a finite-difference jacobian's columns are independent), stored in the
+        order one-by-one calls would take them: the same cache, budget and best point. A
+        child's model stays there (:meth:`entry` rebuilds it when asked for)."""
+        todo, seen = [], set()
+        for z in zs:
+            z = np.clip(np.asarray(z, float), 0.0, 1.0)
+            if _key(z) not in self.cache and _key(z) not in seen:
+                seen.add(_key(z))
+                todo.append(z)
+        todo = todo[:max(self.budget - self.runs, 0)]
+        if len(todo) < 2 or getattr(self.simulator, "workers", 1) <= 1:
+            return                          # (a simulator of one process, or a stand-in)
+
+        def one(z, in_child: bool):
+            res, sim, data = self._evaluate(z)
+            if in_child and sim is not None:
+                sim = replace(sim, model=None)
+            return res, sim, data
+
+        for z, entry in zip(todo, self.simulator.spread(one, todo)):
+            self.runs += 1
+            self._store(z, entry)
+            self._remote.add(_key(z))
+
+    def jacobian_map(self, fun, points) -> list:
+        """The ``workers`` map of scipy's least squares: the finite-difference points
+        prefetched at once, then ``fun`` (scipy's wrapper of this objective, on w = 1 + z)
+        at each, from the cache."""
+        points = list(points)
+        self.prefetch([np.asarray(w, float) - 1.0 for w in points])
+        return [fun(w) for w in points]
+
+    def entry(self, z) -> tuple[np.ndarray, Simulated | None, dict]:
+        """The cached (residual, simulation, tables) at z, the simulation's model rebuilt
+        if a worker ran it."""
+        key = _key(z)
+        res, sim, data = self.cache[key]
+        if key in self._remote:
+            self._remote.discard(key)
+            if sim is not None:
+                sim = replace(sim, model=self.simulator.build(data).model)
+                self.cache[key] = (res, sim, data)
+        return res, sim, data
 
 
 def fit(candidate: Candidate, ctx: ModelContext, simulator: Simulator, obs: Observations,
@@ -360,7 +412,7 @@ def fit(candidate: Candidate, ctx: ModelContext, simulator: Simulator, obs: Obse
     chi_at = float(f(z_best) @ f(z_best)) if _key(z_best) in f.cache else np.inf
     if f.best[0] < chi_at:
         z_best, jac = f.best[1], None
-    resid, sim, data = f.cache[_key(z_best)]
+    resid, sim, data = f.entry(z_best)
     chi2 = float(resid @ resid)
     if jac is None:
         f.budget = f.runs + k           # the uncertainty needs one more Jacobian
@@ -388,6 +440,15 @@ def _global_starts(k: int, scan: int) -> list[np.ndarray]:
     return out + [0.1 + 0.8 * z for z in points]
 
 
+@functools.cache
+def _lsq_takes_workers() -> bool:
+    """Whether scipy's least squares evaluates its finite-difference jacobian through a
+    ``workers`` map (scipy ≥ 1.16); older ones run the columns one by one."""
+    import inspect
+    from scipy.optimize import least_squares
+    return "workers" in inspect.signature(least_squares).parameters
+
+
 def _descend(f: Objective, z0: np.ndarray, budget: int):
     """Bounded trust-region least squares from z0; returns (z, jacobian, message).
     Raises :class:`_Budget` when the budget runs out."""
@@ -397,9 +458,10 @@ def _descend(f: Objective, z0: np.ndarray, budget: int):
     z0 = np.clip(z0, 1e-3, 1 - 1e-3)
     # iterate on w = 1 + z ∈ [1, 2]: scipy's relative step and xtol then act as
     # absolute fractions of the range, also for a parameter converging to a bound at 0
+    parallel = {"workers": f.jacobian_map} if _lsq_takes_workers() else {}
     res = least_squares(lambda w: f(w - 1.0), z0 + 1.0, bounds=(np.ones(k), 2 * np.ones(k)),
                         method="trf", diff_step=DIFF_STEP / 1.5, x_scale=np.ones(k),
-                        xtol=XTOL, ftol=FTOL, gtol=1e-8, max_nfev=budget)
+                        xtol=XTOL, ftol=FTOL, gtol=1e-8, max_nfev=budget, **parallel)
     return np.clip(res.x - 1.0, 0.0, 1.0), res.jac, res.message
 
 
@@ -411,11 +473,11 @@ def _jacobian(f: Objective, z: np.ndarray) -> np.ndarray | None:
     """Forward differences at z (inside the box), or None if the budget is spent."""
     r0 = f(z)
     J = np.empty((r0.size, z.size))
+    steps = [DIFF_STEP if zi + DIFF_STEP <= 1.0 else -DIFF_STEP for zi in z]
+    points = [z + h * np.eye(z.size)[i] for i, h in enumerate(steps)]
+    f.prefetch(points)
     try:
-        for i in range(z.size):
-            h = DIFF_STEP if z[i] + DIFF_STEP <= 1.0 else -DIFF_STEP
-            zh = z.copy()
-            zh[i] += h
+        for i, (h, zh) in enumerate(zip(steps, points)):
             J[:, i] = (f(zh) - r0) / h
     except _Budget:
         return None

@@ -58,6 +58,8 @@ def _plugins(ctx: click.Context):
 @click.option("--budget", type=click.IntRange(4, 500), default=24, show_default=True,
               help="Simulations per candidate fit.")
 @click.option("--no-figures", is_flag=True, help="Write the Markdown report without PNGs.")
+@click.option("--workers", type=click.IntRange(min=1), metavar="N",
+              help="Processes the independent fits run in (default: one per core).")
 @click.option("--mesh-correction/--no-mesh-correction", default=True, show_default=True,
               help="Solution verification: when the nominal mesh is not converged "
                    "relative to the noise, correct every simulation by its mesh's own "
@@ -74,7 +76,7 @@ def diagnose_command(ctx: click.Context, model_file: str, recording_file: str,
                      out_dir: str | None, as_json: bool, candidates: str | None,
                      noise: float | None, no_combine: bool, no_refine: bool, budget: int,
                      no_figures: bool, mesh_correction: bool, scale: float, line: str,
-                     keep_length: bool) -> None:
+                     keep_length: bool, workers: int | None) -> None:
     """Locate the mismatch between a model and a recording, name the physics it left
     out, fit it and show the fit improve. RECORDING may also be a traced contour (a
     Kappa export or an x,y CSV: one photo, no marker identity; give --noise, the tracing
@@ -96,7 +98,7 @@ def diagnose_command(ctx: click.Context, model_file: str, recording_file: str,
         return
     d = diagnose(model_file, recording_file, _plugins(ctx), candidates=names, noise=noise,
                  combine=not no_combine, refine=not no_refine, budget=budget,
-                 mesh_correction=mesh_correction, progress=progress)
+                 mesh_correction=mesh_correction, progress=progress, workers=workers)
     out = Path(out_dir) if out_dir else Path("runs") / f"diagnose_{d.model_name}"
     report = write_report(d, out, figures=not no_figures)
     if as_json:

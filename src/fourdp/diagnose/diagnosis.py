@@ -23,6 +23,7 @@ from pathlib import Path
 import numpy as np
 
 from ..errors import SolverError, UserError
+from ..forked import default_workers
 from ..plugin_checks import PluginError, candidate_parameters, material_at
 from ..modelfile import build_model, read_model_data
 from ..plugins import Plugins, plugin_manager
@@ -33,7 +34,7 @@ from .ranking import CONVERGED, DISTINGUISH, EVIDENCE, BeforeAfter, Discretisati
     nested, rank
 from .recording import Recording, read_recording
 from .residuals import Location, NoiseEstimate, Observations, Simulator, estimate_noise, \
-    lack_of_fit, locate, residual_field, rms, simulation_times
+    lack_of_fit, locate, residual_field, simulation_times
 
 #: held-out checks are run for at most this many of the best candidates
 HELDOUT_LIMIT = 4
@@ -155,7 +156,7 @@ def diagnose(model_path: str | Path, recording: str | Path | Recording,
              plugins: Plugins | None = None, *, candidates: list[str] | None = None,
              noise: float | None = None, combine: bool = True, refine: bool = True,
              budget: int = 24, mesh_correction: bool = True,
-             progress=None) -> Diagnosis:
+             progress=None, workers: int | None = None) -> Diagnosis:
     """Diagnose the mismatch between a model file and a recording (see module doc).
 
     ``mesh_correction`` (default): solution verification comes first. When the nominal
@@ -163,7 +164,11 @@ def diagnose(model_path: str | Path, recording: str | Path | Recording,
     than CONVERGED σ), every simulation is corrected by its mesh's own error towards
     the converged nominal markers (defect correction), so that no candidate absorbs
     discretisation error — right for a real part, whose recording never comes from
-    the nominal mesh. Off: the candidates are fitted on the nominal mesh as it is."""
+    the nominal mesh. Off: the candidates are fitted on the nominal mesh as it is.
+
+    ``workers``: processes the independent fits of a round (the single candidates, then
+    the pairs) are spread over (default: one per core; 1: all here, in order). The fits
+    are the same either way."""
     t_wall = _time.perf_counter()
     say = progress or (lambda message: None)
     plugins = plugins or plugin_manager()
@@ -180,7 +185,8 @@ def diagnose(model_path: str | Path, recording: str | Path | Recording,
     chosen = _chosen(plugins, candidates)
     ctx = ModelContext(data, source, spec, plugins, active_materials(spec, float(rec.times[-1])),
                        float(rec.times[0]), float(rec.times[-1]), rec)
-    sim = Simulator(rec, source, plugins)
+    sim = Simulator(rec, source, plugins,
+                    workers=default_workers() if workers is None else workers)
     obs = Observations.of(rec)
 
     say("simulating the nominal model")
@@ -241,16 +247,15 @@ def diagnose(model_path: str | Path, recording: str | Path | Recording,
                          ": NOT converged relative to the noise and not corrected "
                          "(mesh correction is off)"))
 
-    skipped, fits = {}, []
+    skipped, jobs = {}, []
     for cand in chosen:
         why = cand.applies(ctx)
         if why:
             skipped[cand.name] = why
-            continue
-        say(f"fitting {cand.name}")
-        fitted = _try_fit(cand, ctx, sim, obs, est.sigma, skipped, budget=budget)
-        if fitted is not None:
-            fits.append(fitted)
+        else:
+            jobs.append((cand, dict(budget=budget)))
+    say("fitting " + ", ".join(c.name for c, _ in jobs))
+    fits = _fit_all(jobs, ctx, sim, obs, est.sigma, skipped)
     train = heldout_split(rec, obs, where.distance)
 
     def score(fits, est, floor=None):
@@ -258,10 +263,13 @@ def diagnose(model_path: str | Path, recording: str | Path | Recording,
         (and, with ``floor``, only those beating it by EVIDENCE), judge."""
         ranking = rank(fits, nominal, rec, est)
         todo = [r for r in ranking if r.evidence and (floor is None or r.fit.bic < floor - EVIDENCE)]
-        for r in todo[:HELDOUT_LIMIT]:
-            if r.fit.heldout is None:
-                say(f"held-out check of {r.name}")
-                r.fit.heldout = heldout_check(r.fit, nominal, ctx, sim, obs, train, est)
+        todo = [r for r in todo[:HELDOUT_LIMIT] if r.fit.heldout is None]
+        if todo:
+            say("held-out check of " + ", ".join(r.name for r in todo))
+        checks = sim.spread(lambda r, _: heldout_check(r.fit, nominal, ctx, sim, obs, train,
+                                                       est), todo)
+        for r, check in zip(todo, checks):
+            r.fit.heldout = check
         for r in ranking:
             judge(r, est)
         return ranking
@@ -286,7 +294,6 @@ def diagnose(model_path: str | Path, recording: str | Path | Recording,
             combine = False
     if combine and (best_single is None or not best_single.explains) and \
             (est.significant or any(r.evidence for r in ranking)):
-        combos = []
         def on_top(a: Fit, b: Fit):
             """Residual of A's fit with B added at B's own start (None: no solve)."""
             combo = Combination([singles[a.name], singles[b.name]])
@@ -295,13 +302,12 @@ def diagnose(model_path: str | Path, recording: str | Path | Recording,
             run = sim.run(combo.apply(copy.deepcopy(ctx.data), values, ctx))
             return None if run is None else obs.residual(run.markers)
 
-        for combo, starts in combinations(ranking, nominal, singles.__getitem__,
-                                          on_top=on_top):
-            say(f"fitting {combo.name}")
-            fitted = _try_fit(combo, ctx, sim, obs, est.sigma, skipped, starts=starts,
-                              budget=budget + 8, scan=0)
-            if fitted is not None:
-                combos.append(fitted)
+        jobs = [(combo, dict(starts=starts, budget=budget + 8, scan=0))
+                for combo, starts in combinations(ranking, nominal, singles.__getitem__,
+                                                  on_top=on_top)]
+        if jobs:
+            say("fitting " + ", ".join(c.name for c, _ in jobs))
+        combos = _fit_all(jobs, ctx, sim, obs, est.sigma, skipped)
         floor = best_single.fit.bic if best_single is not None else nominal.bic
         score(combos, est, floor)
         fits = fits + combos
@@ -364,6 +370,32 @@ def _refit_parts(pair: Ranked, fits: list[Fit], singles: dict, ctx, sim, obs, si
         if refit is not None and (old is None or refit.chi2 < old.chi2):
             out = [refit if f is old else f for f in out] if old is not None else out + [refit]
     return out
+
+
+def _fit_all(jobs: list[tuple[Candidate, dict]], ctx, sim: Simulator, obs, sigma: float,
+             skipped: dict) -> list[Fit]:
+    """:func:`_try_fit` of every (candidate, options) job, spread over the simulator's
+    workers (:meth:`Simulator.spread`): the fits of one round do not depend on each other. The candidate and the best model stay
+    here (a one-file plugin's classes do not pickle) and are put back."""
+    def one(job, in_child: bool):
+        cand, options = job
+        why: dict = {}
+        fitted = _try_fit(cand, ctx, sim, obs, sigma, why, **options)
+        if fitted is not None and in_child:
+            fitted.candidate = None
+            fitted.simulated = replace(fitted.simulated, model=None)
+        return fitted, why
+
+    fits = []
+    for (cand, _), (fitted, why) in zip(jobs, sim.spread(one, jobs)):
+        skipped.update(why)
+        if fitted is None:
+            continue
+        if fitted.candidate is None:
+            fitted.candidate = cand
+            fitted.simulated = replace(fitted.simulated, model=sim.build(fitted.data).model)
+        fits.append(fitted)
+    return fits
 
 
 def _try_fit(cand, ctx, sim, obs, sigma, skipped, **kw) -> Fit | None:

@@ -23,12 +23,14 @@ The residual of a marker at a frame is what the model misses, r = x_recorded −
 from __future__ import annotations
 
 import copy
+import os
 import time as _time
 from dataclasses import dataclass
 
 import numpy as np
 
 from ..errors import SolverError
+from ..forked import forked_map
 from ..modelfile import build_model
 from .markers import MarkerMap, map_markers
 from .recording import Recording
@@ -63,11 +65,14 @@ class Simulator:
     (a fit then steps away from it) and the failure is counted.
     """
 
-    def __init__(self, recording: Recording, source, plugins, progress=None):
+    def __init__(self, recording: Recording, source, plugins, progress=None,
+                 workers: int = 1):
         self.recording = recording
         self.source = source
         self.plugins = plugins
         self.progress = progress
+        #: processes :meth:`spread` may use (independent fits, a jacobian's columns)
+        self.workers = workers
         self.simulations = 0
         self.failures = 0
         self.wall_time = 0.0
@@ -83,6 +88,31 @@ class Simulator:
 
     def build(self, data):
         return build_model(data, self.source, self.plugins)
+
+    def spread(self, job, items: list) -> list:
+        """``[job(item, in_child) for item in items]`` over :attr:`workers` forked
+        processes (:func:`fourdp.forked.forked_map`; ``in_child`` tells the job whether its
+        result must travel back), the simulations each child ran added to the counts here."""
+        home = os.getpid()
+
+        def counted(item):
+            before = (self.simulations, self.failures, self.wall_time)
+            in_child = os.getpid() != home
+            if in_child:
+                self.progress = None           # the parent's console is not the child's
+            value = job(item, in_child)
+            spent = (self.simulations - before[0], self.failures - before[1],
+                     self.wall_time - before[2])
+            self.simulations, self.failures, self.wall_time = before  # counted below
+            return value, spent
+
+        out = []
+        for value, spent in forked_map(counted, items, self.workers):
+            self.simulations += spent[0]
+            self.failures += spent[1]
+            self.wall_time += spent[2]
+            out.append(value)
+        return out
 
     def marker_map(self, mesh) -> MarkerMap:
         key = (mesh.X.shape, float(mesh.X.sum()), mesh.family.name)
