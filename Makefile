@@ -50,7 +50,7 @@ bench: $(STAMP)
 # options; prints the confusion table, parameters against the truth, RMS after in sigma
 # and the wall time per diagnosis (figures, not pass/fail).
 bench-diagnose: $(STAMP)
-	$(PY) bench/diagnose_independent.py --jobs 2 --json runs/bench_diagnose_independent.json
+	$(PY) bench/diagnose_independent.py --json runs/bench_diagnose_independent.json
 
 # The same-code benchmark (issue 6): one recording per candidate plus a control, made by
 # the candidates themselves on a finer quad9 mesh, diagnosed blind (about 15-20 minutes).

@@ -19,8 +19,10 @@ options (``fourdp.diagnose.diagnose(model, recording, plugins)``), and the bench
 A case is correct when the named explanation's set of candidates equals the expected set
 exactly. Figures only, never pass/fail. Truths are cached under ``runs/independent/``
 (the first run makes them: ~1 min each on 2 cores). ``--quick``: the 11 × 5 nominal
-(``quick.toml``), 12 frames; ``--cases jaw,two_mode_2`` picks effects or cases; ``--jobs
-2`` runs cases in 2 processes; ``--json FILE`` writes every number.
+(``quick.toml``), 12 frames; ``--cases jaw,two_mode_2`` picks effects or cases; by default one
+case at a time, each diagnosis with its default workers (one per core); ``--jobs 2``
+runs 2 cases at once, each diagnosis then on one core; ``--json FILE`` writes every
+number.
 """
 
 from __future__ import annotations
@@ -28,6 +30,7 @@ from __future__ import annotations
 import argparse
 import json
 import multiprocessing
+import os
 import statistics
 import sys
 import time
@@ -62,7 +65,7 @@ def make_truth(task) -> dict:
 
 def run_case(task) -> dict:
     """Phase 2 (a worker): the recording of one case, diagnosed with the defaults."""
-    case, nominal, refine, frames, cache = task
+    case, nominal, refine, frames, cache, workers = task
     import fourdp
     from fourdp.diagnose import diagnose
     row = {"case": case.name, "effect": case.effect, "seed": case.seed,
@@ -71,7 +74,8 @@ def run_case(task) -> dict:
     try:
         rec = it.make_recording(case, nominal, refine=refine, frames=frames, cache_dir=cache)
         t0 = time.perf_counter()
-        d = diagnose(it.nominal_for(case, nominal), rec, fourdp.plugin_manager())
+        d = diagnose(it.nominal_for(case, nominal), rec, fourdp.plugin_manager(),
+                     workers=workers)
         wall = time.perf_counter() - t0
     except Exception as exc:                 # one failing case must not stop the others
         row.update(error=f"{type(exc).__name__}: {exc}", traceback=traceback.format_exc())
@@ -205,7 +209,7 @@ def report(rows: list[dict], sizes: dict, truths: dict) -> str:
     out.append(f"RMS after ≤ 1.5σ (true σ): {len(to_noise)} of {len(effect_rows)} effect cases")
     if walls:
         out.append(f"wall time per diagnosis: median {statistics.median(walls):.1f} s, max "
-                   f"{max(walls):.1f} s (goal ≤ 120 s on 2 cores); simulations: median "
+                   f"{max(walls):.1f} s (issue 14's goal ≤ 20 s on 2 cores); simulations: median "
                    f"{statistics.median(r['simulations'] for r in ok_rows):.0f}")
     failed = [r["case"] for r in rows if "error" in r]
     if failed:
@@ -328,7 +332,7 @@ def main(argv=None) -> int:
     t_tasks = [(c, nominal, args.refine, frames, args.cache) for c in unique.values()]
     t0 = time.perf_counter()
     truths = {}
-    for res in _map(make_truth, t_tasks, args.jobs):
+    for res in _map(make_truth, t_tasks, max(args.jobs, os.cpu_count() or 1)):  # 1 core each
         truths[res["case"]] = res
         print(f"  truth {res['case']:20s} {'×'.join(map(str, res['info']['nodes']))} nodes, "
               f"{res['info']['wall_s']:.1f} s to make ({res['elapsed_s']:.1f} s now)", flush=True)
@@ -345,7 +349,8 @@ def main(argv=None) -> int:
 
     # phase 2: the diagnoses
     rows = []
-    tasks = [(c, nominal, args.refine, frames, args.cache) for c in todo]
+    workers = max(1, (os.cpu_count() or 1) // max(args.jobs, 1))   # the cores, shared
+    tasks = [(c, nominal, args.refine, frames, args.cache, workers) for c in todo]
     for row in _map(run_case, tasks, args.jobs):
         rows.append(row)
         if "error" in row:
