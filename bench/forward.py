@@ -62,10 +62,9 @@ def compile_times() -> tuple[float, float]:
 
 
 #: the Fig. 2(b) paths compared in one run, oldest first: each adds one change to the one
-#: before it (SolverOptions fields; the first is the path before issue 14); the last, opt-in
-#: modified Newton on the band engine, is not the default (see integrators)
-#: and fourdp.fe.integrators flags (the band engine's static condensation and modified
-#: Newton)
+#: before it (SolverOptions fields; the first is the path before issue 14; the last, with
+#: modified Newton on the band engine, is the default) and fourdp.fe.integrators flags (the
+#: band engine's static condensation and modified Newton)
 PATHS = [
     ("sparse superlu_rcm, predictor start (old)",
      dict(linear_solver="superlu_rcm", newton_start="predictor"),
@@ -74,13 +73,13 @@ PATHS = [
      dict(CONDENSE=False, MODIFIED_NEWTON_BAND=False)),
     ("band engine, cubic Newton start", dict(linear_solver="auto", newton_start="cubic"),
      dict(CONDENSE=False, MODIFIED_NEWTON_BAND=False)),
-    ("band engine + condensation (default)",
+    ("band engine + condensation",
      dict(linear_solver="auto", newton_start="cubic"),
      dict(CONDENSE=True, MODIFIED_NEWTON_BAND=False)),
-    ("  + modified Newton (opt-in)", dict(linear_solver="auto", newton_start="cubic"),
+    ("  + modified Newton (default)", dict(linear_solver="auto", newton_start="cubic"),
      dict(CONDENSE=True, MODIFIED_NEWTON_BAND=True)),
 ]
-DEFAULT = 3                                  # the row of the default path
+DEFAULT = 4                                  # the row of the default path
 
 
 def fig2b_paths(spec, repeats: int = 9) -> None:
@@ -186,31 +185,46 @@ def terms_on_band(repeats: int = 5) -> None:
 
 
 def larger_problems() -> None:
-    """The old Newton start against the new on two larger models (sparse path)."""
+    """Larger 2D strips on the band engine (``auto``) against the sparse path ``auto``
+    took before (SuperLU: RCM band below 2 k unknowns, minimum degree above), and the
+    old Newton start against the new on a 3D model (sparse path)."""
     import dataclasses
 
     from fourdp.design import paths
     from fourdp.modelfile import build_model, read_model_data
-    cases = [("Fig. 2(b) 61 × 17 (2D)", STUDY, {"mesh.nodes": [61, 17]}),
-             ("gripper 13 × 11 × 5 hex27 (3D)", ROOT / "studies" / "gripper3d_model.toml",
-              {"mesh.nodes": [13, 11, 5]})]
-    print("\nLarger problems (sparse path; only the Newton start differs), one run each")
-    for label, path, values in cases:
-        spec = build_model(paths.with_values(read_model_data(path), values,
-                                             numbers_only=False), path)
+    strip = ROOT / "studies" / "diagnose_independent" / "model.toml"
+    print("\nLarger 2D strips (the diagnosis benchmark's, refined; 51 frames), one run each")
+    for nodes in ([61, 17], [121, 33]):
+        spec = build_model(paths.with_values(read_model_data(strip), {"mesh.nodes": nodes},
+                                             numbers_only=False), strip)
         out = {}
-        for start in ("predictor", "cubic"):
-            o = dataclasses.replace(spec.options, newton_start=start)
+        for name in ("auto", "superlu"):
+            o = dataclasses.replace(spec.options, linear_solver=name)
+            spec.model.simulate(spec.times, o)                 # warm-up
             c0 = time.process_time()
             r = spec.model.simulate(spec.times, o)
-            out[start] = (time.process_time() - c0, r)
-        (c_old, r_old), (c_new, r_new) = out["predictor"], out["cubic"]
-        st_o, st_n = r_old.stats, r_new.stats
-        print(f"  {label:32s} {st_n['unknowns']:6d} unknowns, {st_n['linear_solver']}: CPU "
-              f"{c_old:.2f} -> {c_new:.2f} s ({c_old / c_new:.2f}×), steps "
-              f"{st_o['steps']} -> {st_n['steps']}, Newton {st_o['newton_iterations']} -> "
-              f"{st_n['newton_iterations']}; final shapes "
-              f"{np.abs(r_new.final - r_old.final).max():.1e} mm apart")
+            out[name] = (time.process_time() - c0, r)
+        (c_b, r_b), (c_s, r_s) = out["auto"], out["superlu"]
+        print(f"  {nodes[0]} × {nodes[1]} {r_b.stats['unknowns']:6d} unknowns: band engine "
+              f"CPU {c_b:.3f} s, sparse superlu {c_s:.3f} s (×{c_s / c_b:.2f}); Newton "
+              f"{r_b.stats['newton_iterations']} / {r_s.stats['newton_iterations']}, final "
+              f"shapes {np.abs(r_b.final - r_s.final).max():.1e} mm apart")
+    path = ROOT / "studies" / "gripper3d_model.toml"
+    spec = build_model(paths.with_values(read_model_data(path), {"mesh.nodes": [13, 11, 5]},
+                                         numbers_only=False), path)
+    out = {}
+    for start in ("predictor", "cubic"):
+        o = dataclasses.replace(spec.options, newton_start=start)
+        c0 = time.process_time()
+        r = spec.model.simulate(spec.times, o)
+        out[start] = (time.process_time() - c0, r)
+    (c_old, r_old), (c_new, r_new) = out["predictor"], out["cubic"]
+    st_o, st_n = r_old.stats, r_new.stats
+    print(f"  gripper 13 × 11 × 5 hex27 (3D) {st_n['unknowns']:6d} unknowns, "
+          f"{st_n['linear_solver']}, Newton start predictor → cubic: CPU {c_old:.2f} -> "
+          f"{c_new:.2f} s ({c_old / c_new:.2f}×), steps {st_o['steps']} -> {st_n['steps']}, "
+          f"Newton {st_o['newton_iterations']} -> {st_n['newton_iterations']}; final shapes "
+          f"{np.abs(r_new.final - r_old.final).max():.1e} mm apart")
 
 
 def main() -> None:

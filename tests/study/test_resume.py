@@ -80,12 +80,17 @@ def test_kill_9_at_random_moments_then_resume_equals_uninterrupted(small_referen
         proc = subprocess.Popen(cmd, cwd=tmp_path, stdout=subprocess.DEVNULL,
                                 stderr=subprocess.DEVNULL, start_new_session=True)
         # a random moment: after a random number (1–8) of further journal records, then
-        # a random fraction of the next simulation (machine-speed independent)
-        target = _records(journal) + rng.randint(1, 8)
-        t0 = time.monotonic()
-        while proc.poll() is None and _records(journal) < target and time.monotonic() - t0 < 120:
-            time.sleep(0.005)
-        time.sleep(rng.uniform(0.0, 0.1))
+        # a random fraction of half the time between two records (machine-speed independent)
+        n = _records(journal)
+        target = n + rng.randint(1, 8)
+        t0 = last = time.monotonic()
+        gap = 0.05                             # s between two records, as last observed
+        while proc.poll() is None and n < target and time.monotonic() - t0 < 120:
+            time.sleep(0.002)
+            m = _records(journal)
+            if m != n:
+                n, gap, last = m, time.monotonic() - last, time.monotonic()
+        time.sleep(rng.uniform(0.0, 0.5) * gap)
         if proc.poll() is None:
             os.killpg(proc.pid, signal.SIGKILL)
             killed += 1

@@ -143,12 +143,11 @@ def _band_structure(model, free, order, gmap, condense: bool, group_dofs) -> dic
 #: the next iterations of a step while the state stays within DU_REUSE of the smallest node
 #: spacing of an element (a strain change of about that) from where it was taken and the
 #: iteration contracts by THETA_REFRESH; Fig. 2(b): 125 factorisations in 168 iterations
-#: instead of 156 in 156, final shape within 4e-9 mm, output frames within 6e-6 mm, 1.15×
-#: faster (bench/forward.py). Off by default: an inactive term must leave the result as
-#: it is to round-off (tests/diagnose/test_candidates.py: a floor far below the part,
-#: 1e-6 mm), and a model whose terms keep it on the sparse path (full Newton) would then
-#: differ from the same model without them by the Newton tolerance (6.5e-6 mm)
-MODIFIED_NEWTON_BAND = False
+#: instead of 156 in 156, final shape within 1e-7 mm, output frames within 6e-5 mm, 1.12×
+#: faster (bench/forward.py: 52.6 → 47.1 ms). Results move by the Newton tolerance
+#: against full Newton (a named strategy, the sparse path); an inactive term leaves them
+#: as they are, since terms with declared couplings run on the band engine too
+MODIFIED_NEWTON_BAND = True
 DU_REUSE = 0.02
 
 
