@@ -63,8 +63,8 @@ def compile_times() -> tuple[float, float]:
 
 #: the Fig. 2(b) paths compared in one run, oldest first: each adds one change to the one
 #: before it (SolverOptions fields; the first is the path before issue 14; the last, with
-#: modified Newton on the band engine, is the default) and fourdp.fe.integrators flags (the
-#: band engine's static condensation and modified Newton)
+#: modified Newton on the band engine, is opt-in: see integrators.MODIFIED_NEWTON_BAND) and
+#: fourdp.fe.integrators flags (the band engine's static condensation and modified Newton)
 PATHS = [
     ("sparse superlu_rcm, predictor start (old)",
      dict(linear_solver="superlu_rcm", newton_start="predictor"),
@@ -73,13 +73,13 @@ PATHS = [
      dict(CONDENSE=False, MODIFIED_NEWTON_BAND=False)),
     ("band engine, cubic Newton start", dict(linear_solver="auto", newton_start="cubic"),
      dict(CONDENSE=False, MODIFIED_NEWTON_BAND=False)),
-    ("band engine + condensation",
+    ("band engine + condensation (default)",
      dict(linear_solver="auto", newton_start="cubic"),
      dict(CONDENSE=True, MODIFIED_NEWTON_BAND=False)),
-    ("  + modified Newton (default)", dict(linear_solver="auto", newton_start="cubic"),
+    ("  + modified Newton (opt-in)", dict(linear_solver="auto", newton_start="cubic"),
      dict(CONDENSE=True, MODIFIED_NEWTON_BAND=True)),
 ]
-DEFAULT = 4                                  # the row of the default path
+DEFAULT = 3                                  # the row of the default path
 
 
 def fig2b_paths(spec, repeats: int = 9) -> None:

@@ -1,7 +1,7 @@
 """Study benchmark: the whole Table 1 study (studies/table1.toml, 6 inverse designs,
 ~45 forward simulations at 31 × 9 nodes) serially, in 2 local processes, and on a
-2-worker Dask LocalCluster, with the speed-ups. Goal: the whole study under 10 s with
-2 cores.
+2-worker Dask LocalCluster, with the speed-ups. Goal (issue 14): the whole study within
+3 s with 2 cores.
 
 One run each (a median of several would take minutes): the figures carry the noise of
 a single run, and of whatever else the machine runs (the load average is printed).
@@ -22,7 +22,7 @@ import time
 from pathlib import Path
 
 ROOT = Path(__file__).resolve().parents[1]
-GOAL_S = 10.0
+GOAL_S = 3.0
 
 
 def main() -> None:
@@ -62,8 +62,8 @@ def main() -> None:
     print(f"\nfrom the serial run's simulation times: {per_case.sum():.1f} s in all, the "
           f"longest case {per_case.max():.1f} s → no 2-core schedule beats {bound:.1f} s")
     best = min(results["processes (2)"], results["dask LocalCluster (2)"])
-    print(f"goal: the whole Table 1 under {GOAL_S:g} s with 2 cores — "
-          f"{'met' if best < GOAL_S else 'NOT met'} (best {best:.1f} s); load average "
+    print(f"goal: the whole Table 1 within {GOAL_S:g} s with 2 cores — "
+          f"{'met' if best <= GOAL_S else 'NOT met'} (best {best:.1f} s); load average "
           f"after: {os.getloadavg()[0]:.2f}")
     longest = int(per_case.argmax())
     print(f"(the longest case: {dict(spec.cases[longest].coords)}, "

@@ -143,11 +143,13 @@ def _band_structure(model, free, order, gmap, condense: bool, group_dofs) -> dic
 #: the next iterations of a step while the state stays within DU_REUSE of the smallest node
 #: spacing of an element (a strain change of about that) from where it was taken and the
 #: iteration contracts by THETA_REFRESH; Fig. 2(b): 125 factorisations in 168 iterations
-#: instead of 156 in 156, final shape within 1e-7 mm, output frames within 6e-5 mm, 1.12×
-#: faster (bench/forward.py: 52.6 → 47.1 ms). Results move by the Newton tolerance
-#: against full Newton (a named strategy, the sparse path); an inactive term leaves them
-#: as they are, since terms with declared couplings run on the band engine too
-MODIFIED_NEWTON_BAND = True
+#: instead of 156 in 156, final shape within 1e-7 mm, 1.12× faster (bench/forward.py: 54.6
+#: → 48.9 ms). Off by default: its result moves with the parameters by the Newton
+#: tolerance in steps (where it refreshes the tangent changes discretely), which the
+#: finite-difference jacobians of a diagnosis see — measured on the independent benchmark,
+#: the jaw-under-weight pair's stiffnesses came out 6–8 points further from the truth
+#: (21 → 20 of 24 parameters within 10%); full Newton's converged state moves smoothly
+MODIFIED_NEWTON_BAND = False
 DU_REUSE = 0.02
 
 
