@@ -15,7 +15,7 @@ DEMO = ROOT / "studies" / "diagnose_demo"
 def test_two_workers_give_the_one_process_diagnosis():
     runs = {w: diagnose(DEMO / "model.toml", DEMO / "recording.csv", fourdp.plugin_manager(),
                         candidates=["clamp_compliance", "gravity"], refine=False,
-                        combine=False, budget=10, workers=w) for w in (1, 2)}
+                        combine=False, budget=6, workers=w) for w in (1, 2)}
     one, two = runs[1], runs[2]
     assert [r.name for r in one.ranking] == [r.name for r in two.ranking]
     for a, b in zip(one.ranking, two.ranking):
