@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import sys
 import traceback
 from contextlib import ExitStack
 from pathlib import Path
@@ -93,6 +94,18 @@ def studyctl(ctx: click.Context, debug: bool, plugin_dirs: tuple[str, ...],
 def main() -> None:
     """Console-script entry point."""
     studyctl(prog_name="studyctl")
+
+
+def alias(command: list[str], prog: str, argv: list[str] | None = None) -> int:
+    """Run ``studyctl COMMAND ARGS`` for a ``python -m`` entry point kept as an alias
+    (``--debug``, a group option, may come anywhere in ARGS); the exit code."""
+    args = list(sys.argv[1:] if argv is None else argv)
+    debug = [a for a in args if a == "--debug"]
+    try:
+        studyctl.main(debug + command + [a for a in args if a != "--debug"], prog_name=prog)
+    except SystemExit as exc:
+        return exc.code if isinstance(exc.code, int) else (0 if exc.code is None else 1)
+    return 0
 
 
 def _progress(console: Console) -> Progress:
@@ -495,13 +508,15 @@ def table_command(app: App, record_file: str, measured: str | None, csv_out: str
 
 def _register_subcommands() -> None:
     """Commands that live with their own module (``studyctl diagnose``, ``uncertainty``,
-    ``fit-strain``)."""
+    ``fit-strain``, ``contours``)."""
     from .diagnose.command import diagnose_command
     studyctl.add_command(diagnose_command)
     from .uncertainty_command import uncertainty_command
     studyctl.add_command(uncertainty_command)
     from .fitstrain import fit_strain_command
     studyctl.add_command(fit_strain_command)
+    from .contours.command import contours_command
+    studyctl.add_command(contours_command)
 
 
 _register_subcommands()

@@ -435,18 +435,6 @@ def format_report(res: UncertaintyResult) -> str:
     return "\n".join(lines)
 
 
-def main(argv=None) -> int:
-    """``python -m fourdp.uncertainty FILE ...`` is ``studyctl uncertainty FILE ...``."""
-    from .cli import studyctl
-    args = list(sys.argv[1:] if argv is None else argv)
-    debug = [a for a in args if a == "--debug"]          # a group option of studyctl
-    try:
-        studyctl.main(debug + ["uncertainty"] + [a for a in args if a != "--debug"],
-                      prog_name="python -m fourdp.uncertainty")
-    except SystemExit as exc:
-        return int(exc.code or 0)
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
+if __name__ == "__main__":          # an alias of ``studyctl uncertainty``
+    from fourdp.cli import alias
+    sys.exit(alias(["uncertainty"], "python -m fourdp.uncertainty"))

@@ -3,7 +3,7 @@
 The study of issue 9 (studies/pnipam_pdms.toml): free PNIPAM/PDMS strips photographed at
 20–60 °C, thickness ratios 1:1 and 3:1 for calibration (train), 5:1 for prediction (test).
 
-    python -m fourdp.contours.study studies/pnipam_pdms.toml
+    studyctl contours study studies/pnipam_pdms.toml
 
 What happens:
 
@@ -42,7 +42,6 @@ shape only and θ carries the sign.
 
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import sys
@@ -853,56 +852,9 @@ def summary_markdown(json_paths) -> str:
     return "\n".join(rows) + "\n"
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m fourdp.contours.study",
-                                 description="calibrate on train contours, predict test")
-    ap.add_argument("study", nargs="?", help="study file (TOML), e.g. "
-                    "studies/pnipam_pdms.toml")
-    ap.add_argument("--summary", nargs="+", metavar="JSON", default=None,
-                    help="instead of running: one table row per study result (JSON)")
-    ap.add_argument("--max-nfev", type=int, default=None,
-                    help="evaluations of the first least-squares run (default: the file's)")
-    ap.add_argument("--nodes", type=str, default=None, help="mesh override, e.g. 31,9")
-    ap.add_argument("--debug", action="store_true")
-    args = ap.parse_args(argv)
-    if args.summary:
-        print(summary_markdown(args.summary), end="")
-        return 0
-    if not args.study:
-        ap.error("give a study file (or --summary JSON ...)")
-    try:
-        spec = load_study(args.study)
-        if args.nodes:
-            spec.nodes = [int(v) for v in args.nodes.split(",")]
-        print(f"{spec.name}: calibrating {len(spec.parameters)} parameters on "
-              + ", ".join(p.name for p in spec.train), flush=True)
-        outcome = run_study(spec, max_nfev=args.max_nfev, progress=live_line(spec.parameters))
-    except UserError as exc:
-        if args.debug:
-            raise
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    except SolverError as exc:
-        if args.debug:
-            raise
-        print(f"solver failed: {exc}", file=sys.stderr)
-        return 3
-    md = table_markdown(outcome)
-    print()
-    print(md)
-    if spec.output:
-        spec.output.parent.mkdir(parents=True, exist_ok=True)
-        spec.output.write_text(md, encoding="utf-8")
-        print(f"wrote {spec.output}")
-    if spec.output_json:
-        spec.output_json.parent.mkdir(parents=True, exist_ok=True)
-        spec.output_json.write_text(json.dumps(outcome_json(outcome), indent=1,
-                                               default=_json_default), encoding="utf-8")
-        print(f"wrote {spec.output_json}")
-    if spec.figure:
-        shapes_figure(outcome, spec.figure)
-        print(f"wrote {spec.figure}")
-    return 0
+def to_json(obj, indent: int | None = None) -> str:
+    """JSON text of an outcome (:func:`outcome_json`): arrays as lists, paths as text."""
+    return json.dumps(obj, indent=indent, default=_json_default)
 
 
 def _json_default(o):
@@ -915,5 +867,7 @@ def _json_default(o):
     raise TypeError(type(o))
 
 
-if __name__ == "__main__":
-    sys.exit(main())
+
+if __name__ == "__main__":          # the old entry point, an alias of the command
+    from fourdp.cli import alias
+    sys.exit(alias(["contours", "study"], "python -m fourdp.contours.study"))

@@ -32,7 +32,7 @@ The noise level is the tracing accuracy σ (mm or image units): a Kappa curve is
 spline fit, so its points' scatter is not the tracing error; σ must be given (it is an
 assumption and the report says so).
 
-``python -m fourdp.diagnose.contour studies/diagnose_pnipam/diagnose.toml`` diagnoses the
+``studyctl contours diagnose studies/diagnose_pnipam/diagnose.toml`` diagnoses the
 PNIPAM/PDMS states (model and calibrated values from the calibration study) and writes a
 report per state; ``studyctl diagnose MODEL.toml CONTOUR.csv --scale S --noise σ`` one
 contour against one model file.
@@ -40,7 +40,6 @@ contour against one model file.
 
 from __future__ import annotations
 
-import argparse
 import copy
 import json
 import math
@@ -52,10 +51,10 @@ from pathlib import Path
 import numpy as np
 
 from ..contours import geometry
-from ..contours.io import Contour, read_contour
+from ..contours.io import Contour
 from ..contours.simulated import strip_line
 from ..errors import SolverError, UserError
-from ..modelfile import build_model, read_model_data
+from ..modelfile import build_model
 from ..plugins import plugin_manager
 from ..viz.figures import pyplot, save_figure
 from .candidates import Fit, ModelContext, fit, nominal_fit
@@ -63,7 +62,7 @@ from .ranking import DISTINGUISH, EVIDENCE, BeforeAfter, Ranked, heldout_check, 
     heldout_split, judge, \
     nested, rank
 from .recording import Recording
-from .residuals import ALPHA, Group, NoiseEstimate, _group, estimate_noise, rms
+from .residuals import Group, NoiseEstimate, _group, estimate_noise, rms
 
 #: stations along the contour at which the distance is evaluated
 STATIONS = 40
@@ -884,8 +883,8 @@ def write_calibration(json_path: str | Path, toml_path: str | Path) -> Path:
     """Write a calibration study's fitted values (its JSON result) as a ``[values]`` table
     of model paths, the form ``[diagnose] calibration`` reads."""
     d = json.loads(Path(json_path).read_text(encoding="utf-8"))
-    lines = [f"# Calibrated values of study {d['study']!r}, written by `python -m "
-             f"fourdp.diagnose.contour --write-calibration` from its JSON result.",
+    lines = [f"# Calibrated values of study {d['study']!r}, written by `studyctl contours "
+             f"diagnose --write-calibration` from its JSON result.",
              "# Fitted on the train states only; see studies/pnipam_pdms_results.md.", "",
              "[values]"]
     for name, p in d["parameters"].items():
@@ -896,43 +895,6 @@ def write_calibration(json_path: str | Path, toml_path: str | Path) -> Path:
     return path
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m fourdp.diagnose.contour",
-                                 description="diagnose traced states against their model")
-    ap.add_argument("file", nargs="?", help="a [diagnose] file, e.g. "
-                    "studies/diagnose_pnipam/diagnose.toml")
-    ap.add_argument("--write-calibration", nargs=2, metavar=("JSON", "TOML"),
-                    help="write a calibration study's fitted values as a [values] table")
-    ap.add_argument("--states", help="comma-separated states (default: the file's)")
-    ap.add_argument("--debug", action="store_true")
-    args = ap.parse_args(argv)
-    try:
-        if args.write_calibration:
-            print(write_calibration(*args.write_calibration))
-            return 0
-        if not args.file:
-            ap.error("give a [diagnose] file")
-        cs = load_contour_study(args.file)
-        if args.states:
-            cs.states = [s.strip() for s in args.states.split(",") if s.strip()]
-        t0 = _time.perf_counter()
-        results = run_contour_study(cs, progress=lambda m: print(f"{_time.perf_counter() - t0:6.1f} s  "
-                                                                  f"{m}", flush=True))
-    except UserError as exc:
-        if args.debug:
-            raise
-        print(f"error: {exc}", file=sys.stderr)
-        return 2
-    text = summary_markdown(results)
-    (cs.out / "README.md").write_text("# Contour diagnoses of the PNIPAM/PDMS states\n\n"
-                                      + text + "\nOne report per state in its folder.\n",
-                                      encoding="utf-8")
-    print(text)
-    for d in results:
-        print(f"## {d.name}\n{d.verdict}\n")
-    print(f"reports under {cs.out}")
-    return 0
-
-
-if __name__ == "__main__":
-    sys.exit(main())
+if __name__ == "__main__":          # the old entry point, an alias of the command
+    from fourdp.cli import alias
+    sys.exit(alias(["contours", "diagnose"], "python -m fourdp.diagnose.contour"))
