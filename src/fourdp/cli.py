@@ -334,16 +334,49 @@ def design(app: App, design_file: str, as_json: bool, output: str | None,
 @click.argument("record_file", metavar="RECORD.h5")
 @click.option("--outdir", type=click.Path(file_okay=False),
               help="Where the PNG files go (default: beside the record).")
+@click.option("--times", metavar="T1,T2,...",
+              help="A result: the times (s) whose shapes are drawn (default: four, spread).")
+@click.option("--field", type=click.Choice(["displacement", "material"]),
+              default="displacement", show_default=True,
+              help="A result: what colours the elements.")
+@click.option("--animate", "animation", type=click.Path(dir_okay=False), metavar="OUT.gif",
+              help="A result: also write an animation of every output frame (.gif; .mp4 "
+                   "with ffmpeg).")
 @pass_app
-def plot(app: App, record_file: str, outdir: str | None) -> None:
-    """Draw a design record: convergence of the variable and J, initial and final shapes."""
+def plot(app: App, record_file: str, outdir: str | None, times: str | None, field: str,
+         animation: str | None) -> None:
+    """Draw a design record (convergence of the variable and J, initial and final shapes)
+    or a simulation result (deformed shapes coloured by a field, tip trajectories and,
+    with --animate, the part moving)."""
+    from .results import is_result_file, open_result
+    base = Path(outdir) if outdir else Path(record_file).parent
+    stem = Path(record_file).stem
+    if is_result_file(record_file):
+        from .viz.result_plots import animate, frames_at, plot_frames, plot_trajectories
+        ds = open_result(record_file)
+        try:
+            wanted = [float(v) for v in times.split(",")] if times else None
+        except ValueError:
+            raise UserError(f"must be numbers separated by commas, got {times!r}",
+                            field="--times") from None
+        frames = frames_at(ds, wanted)
+        base.mkdir(parents=True, exist_ok=True)
+        written = [plot_frames(ds, base / f"{stem}_shapes.png", frames, field),
+                   plot_trajectories(ds, base / f"{stem}_trajectories.png")]
+        if animation:
+            path, n = animate(ds, Path(animation), field)
+            written.append(f"{path} ({n} frames)")
+        for path in written:
+            app.out().print(f"wrote {path}")
+        return
+    if times or animation:
+        raise UserError("--times and --animate draw a simulation result, not a design record",
+                        file=record_file)
     from .design.record import open_design
     from .viz.design_plots import plot_convergence, plot_shapes
 
     ds = open_design(record_file)
-    base = Path(outdir) if outdir else Path(record_file).parent
     base.mkdir(parents=True, exist_ok=True)
-    stem = Path(record_file).stem
     for path in (plot_convergence(ds, base / f"{stem}_convergence.png"),
                  plot_shapes(ds, base / f"{stem}_shapes.png")):
         app.out().print(f"wrote {path}")
