@@ -382,6 +382,32 @@ def plot(app: App, record_file: str, outdir: str | None, times: str | None, fiel
         app.out().print(f"wrote {path}")
 
 
+@studyctl.command("export")
+@click.argument("result_file", metavar="RESULT.h5")
+@click.option("--format", "fmt", type=click.Choice(["xdmf", "vtu"]), default="xdmf",
+              show_default=True, help="XDMF + HDF5, or a .pvd beside one .vtu per time.")
+@click.option("--out", "out_dir", type=click.Path(file_okay=False),
+              help="Where the files go (default: beside the result).")
+@click.option("--model", "model_file", type=click.Path(dir_okay=False), metavar="MODEL.toml",
+              help="The model file the result was run with (default: the one it names).")
+@pass_app
+def export_command(app: App, result_file: str, fmt: str, out_dir: str | None,
+                   model_file: str | None) -> None:
+    """Write a simulation result's fields for ParaView: displacement, Green–Lagrange and
+    free strain, PK2 and Cauchy stress, von Mises, material, at every output time."""
+    from .export import export, model_of
+    from .results import is_result_file, open_result
+    if not is_result_file(result_file):
+        raise UserError("not a simulation result (studyctl simulate writes one)",
+                        file=result_file)
+    ds = open_result(result_file)
+    files = export(ds, model_of(ds, app.plugins, result_file, model_file),
+                   Path(out_dir) if out_dir else Path(result_file).parent,
+                   Path(result_file).stem, fmt)
+    app.out().print(f"wrote {files[0]} (open this in ParaView)"
+                    + (f" and {len(files) - 1} more" if len(files) > 1 else ""))
+
+
 # -- design studies (fourdp.study) --------------------------------------------------------
 
 EXIT_CASES_FAILED, EXIT_INTERRUPTED = 5, 130

@@ -1,0 +1,175 @@
+"""Fields of a forward run for ParaView (``studyctl export``), written with meshio.
+
+From a result file (``studyctl simulate``) and the model it ran, per output time:
+
+* point data: ``displacement`` (mm; 3 components, z = 0 in 2D, as ParaView's vectors);
+* cell data, each the quadrature-weighted mean over the element: ``green_lagrange_strain``
+  E, ``free_strain`` ε⁴ᴰ (the stimulus strain of the material at that time),
+  ``pk2_stress`` S and ``cauchy_stress`` σ = F S Fᵀ / det F (MPa), ``von_mises`` of σ
+  (MPa; in 2D of the in-plane components), ``material`` (its index in the model);
+  tensors as 3 × 3 (zero-padded in 2D).
+
+The Kelvin–Voigt stress needs the strain rate: Ė is the backward difference of the output
+frames (exact at rest, where the viscous part vanishes; 0 at the first frame), the free
+strain's rate the material's own. A time series opens in ParaView as one animated
+dataset: XDMF with its HDF5 heavy data (``xdmf``, the default) or a ``.pvd`` beside one
+``.vtu`` per time (``vtu``). Elements are written as their VTK cell types, the nodes in
+VTK's order (:data:`VTK_ORDER`).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+from pathlib import Path
+
+import numpy as np
+
+from .errors import UserError
+
+#: fourdp element → (meshio cell type, the element's local nodes in VTK's order). fourdp
+#: numbers an element's nodes as a tensor product (ξ fastest, then η, then ζ); VTK lists
+#: the corners counter-clockwise (bottom face, then top), then the mid-edges (edges (0,1),
+#: (1,2), (2,3), (3,0), then the top's, then the vertical ones), the face centres (x−, x+,
+#: y−, y+, z−, z+) and the centre (vtkBiQuadraticQuad, vtkTriQuadraticHexahedron)
+VTK_ORDER: dict[str, tuple[str, list[int]]] = {
+    "tri3": ("triangle", [0, 1, 2]),
+    "quad4": ("quad", [0, 1, 3, 2]),
+    "quad9": ("quad9", [0, 2, 8, 6, 1, 5, 7, 3, 4]),
+    "hex8": ("hexahedron", [0, 1, 3, 2, 4, 5, 7, 6]),
+    "hex27": ("hexahedron27", [0, 2, 8, 6, 18, 20, 26, 24,          # corners
+                               1, 5, 7, 3, 19, 23, 25, 21,          # bottom, top edges
+                               9, 11, 17, 15,                       # vertical edges
+                               12, 14, 10, 16, 4, 22,               # faces x−, x+, y−, y+, z−, z+
+                               13]),                                # centre
+}
+
+FORMATS = ("xdmf", "vtu")
+
+
+def model_of(ds, plugins, result_file: str | Path, model_file: str | Path | None = None):
+    """The model a result (read from ``result_file``) was run with: ``model_file``, or the
+    one the result names."""
+    from .modelfile import load_model
+    named = model_file or ds.attrs.get("model_file", "")
+    # as given, else where it was given from: the result's folder or the one above it
+    # (runs/ beside studies/)
+    here = Path(result_file).resolve()
+    tries = [Path(named)] + [base / named for base in (here.parent, here.parent.parent)]
+    path = next((p for p in tries if named and p.is_file()), None)
+    if path is None:
+        raise UserError(f"needs the model file it was run with ({named or 'not recorded'} "
+                        "is not there); give it with --model", field="--model")
+    spec = load_model(path, plugins)
+    if spec.model.mesh.X.shape != ds["reference_position"].shape or \
+            not np.array_equal(spec.model.mesh.conn, ds["connectivity"].values):
+        raise UserError("its mesh is not the result's (another model, or the file has "
+                        "changed since the run)", file=str(path))
+    return spec.model
+
+
+def _pad(T: np.ndarray) -> np.ndarray:
+    """(…, d, d) → (…, 3, 3), zero-padded."""
+    out = np.zeros(T.shape[:-2] + (3, 3))
+    d = T.shape[-1]
+    out[..., :d, :d] = T
+    return out
+
+
+def _cell_mean(q: np.ndarray, w: np.ndarray) -> np.ndarray:
+    """Quadrature-weighted mean over each element's points: q (nel, nq, …), w (nel, nq)."""
+    return np.einsum("eq...,eq->e...", q, w) / w.sum(axis=1).reshape(
+        (-1,) + (1,) * (q.ndim - 2))
+
+
+def von_mises(sigma: np.ndarray) -> np.ndarray:
+    """√(3/2 s:s), s the deviator of σ (…, 3, 3)."""
+    s = sigma - np.trace(sigma, axis1=-2, axis2=-1)[..., None, None] * np.eye(3) / 3.0
+    return np.sqrt(1.5 * np.einsum("...ij,...ij->...", s, s))
+
+
+def frame_fields(ds, model) -> list[tuple[float, dict, dict]]:
+    """Per output time: (t, point data, cell data) — see the module's list."""
+    X = ds["reference_position"].values
+    times = ds["time"].values
+    w = model.geometry.wdet
+    out, E_prev, t_prev = [], None, None
+    for k, t in enumerate(times):
+        U = ds["position"].values[k] - X
+        F, E = model.kinematics(U)
+        st = model.material_state(float(t))
+        E_dot = np.zeros_like(E) if E_prev is None else (E - E_prev) / (t - t_prev)
+        S = model.stress(st, E, E_dot - st.e4_rate[:, None], st.zz_rate)
+        J = np.linalg.det(F)
+        sigma = np.einsum("eqik,eqkl,eqjl->eqij", F, S, F) / J[..., None, None]
+        sigma3 = _pad(_cell_mean(sigma, w))
+        point = {"displacement": np.pad(U, ((0, 0), (0, 3 - U.shape[1])))}
+        cell = {"material": np.asarray(ds["element_material"].values, np.int64),
+                "green_lagrange_strain": _pad(_cell_mean(E, w)),
+                "free_strain": _pad(st.e4),
+                "pk2_stress": _pad(_cell_mean(S, w)),
+                "cauchy_stress": sigma3, "von_mises": von_mises(sigma3)}
+        out.append((float(t), point, cell))
+        E_prev, t_prev = E, t
+    return out
+
+
+@contextlib.contextmanager
+def _working_directory(path: Path):
+    old = os.getcwd()
+    os.chdir(path)
+    try:
+        yield
+    finally:
+        os.chdir(old)
+
+
+def _cells(ds):
+    import meshio
+    element = ds.attrs["element"]
+    if element not in VTK_ORDER:
+        raise UserError(f"cannot export {element} elements; allowed: {', '.join(VTK_ORDER)}")
+    kind, order = VTK_ORDER[element]
+    return [meshio.CellBlock(kind, ds["connectivity"].values[:, order].astype(np.int64))]
+
+
+def _flat(cell: dict) -> dict:
+    """Cell data as meshio wants it: one array per block, tensors as 9 components."""
+    return {k: [v.reshape(v.shape[0], -1) if v.ndim == 3 else v] for k, v in cell.items()}
+
+
+def export(ds, model, out_dir: str | Path, stem: str, fmt: str = "xdmf") -> list[Path]:
+    """Write the time series of :func:`frame_fields`; the files written (the one to open
+    in ParaView first)."""
+    import meshio
+    if fmt not in FORMATS:
+        raise UserError(f"unknown format {fmt!r}; allowed: {', '.join(FORMATS)}",
+                        field="--format")
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    points = np.pad(ds["reference_position"].values,
+                    ((0, 0), (0, 3 - ds["reference_position"].shape[1])))
+    cells = _cells(ds)
+    fields = frame_fields(ds, model)
+    units = {"units": "mm, s, MPa"}
+    stem = f"{stem}_fields"          # never the result's own name (a .h5 beside it)
+    if fmt == "xdmf":
+        path = out_dir / f"{stem}.xdmf"
+        # meshio writes the heavy data into the working directory: write from out_dir
+        with _working_directory(out_dir), meshio.xdmf.TimeSeriesWriter(path.name) as writer:
+            writer.write_points_cells(points, cells)
+            for t, point, cell in fields:
+                writer.write_data(t, point_data=point, cell_data=_flat(cell))
+        return [path, path.with_suffix(".h5")]
+    pvd = out_dir / f"{stem}.pvd"
+    files, rows = [], []
+    for k, (t, point, cell) in enumerate(fields):
+        vtu = out_dir / f"{stem}_{k:04d}.vtu"
+        meshio.write(str(vtu), meshio.Mesh(points, cells, point_data=point,
+                                           cell_data=_flat(cell), field_data={}))
+        files.append(vtu)
+        rows.append(f'    <DataSet timestep="{t:.17g}" part="0" file="{vtu.name}"/>')
+    pvd.write_text('<?xml version="1.0"?>\n<!-- fourdp: ' + units["units"] + ' -->\n'
+                   '<VTKFile type="Collection" version="0.1">\n  <Collection>\n'
+                   + "\n".join(rows) + "\n  </Collection>\n</VTKFile>\n", encoding="utf-8")
+    return [pvd] + files
