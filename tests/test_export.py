@@ -160,7 +160,8 @@ def test_a_result_without_its_model_file_is_one_line(tmp_path):
     other = tmp_path / "other.h5"
     other.write_bytes(b"not hdf5")
     run = subprocess.run([str(STUDYCTL), "export", str(other)], capture_output=True, text=True)
-    assert run.returncode == 2 and "not a simulation result" in run.stderr
+    assert run.returncode == 2 and "neither a simulation result" in run.stderr
+    assert run.stderr.strip().count("\n") == 0
 
 
 def test_the_readme_rendering_draws_the_exported_field(tmp_path):
@@ -181,3 +182,26 @@ def test_the_readme_rendering_draws_the_exported_field(tmp_path):
         _, _, cell = reader.read_data(reader.num_steps - 1)
     assert np.array_equal(drawn, cell["von_mises"][0])
     assert (tmp_path / "vm.png").stat().st_size > 5000
+
+
+def test_a_design_record_exports_every_evaluation_with_its_design_values(tmp_path):
+    """Fig. 2(c) designed (studyctl design): one .vtu per evaluation, the as-printed part
+    displaced to its final shape, its length, metric and objective on every element."""
+    from fourdp.design.record import open_design
+    record = tmp_path / "fig2c.h5"
+    subprocess.run([str(STUDYCTL), "design", str(ROOT / "studies" / "fig2_fixed.toml"),
+                    "--output", str(record), "--json"], check=True, capture_output=True)
+    run = subprocess.run([str(STUDYCTL), "export", str(record), "--out", str(tmp_path / "d")],
+                         capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    ds = open_design(record)
+    sets = ET.parse(tmp_path / "d" / "fig2c_fields.pvd").getroot().findall(".//DataSet")
+    assert [int(float(s.get("timestep"))) for s in sets] == list(ds["iteration"].values)
+    for k, entry in enumerate(sets):
+        m = meshio.read(tmp_path / "d" / entry.get("file"))
+        assert m.cells[0].type == "quad9"
+        assert np.allclose(m.points[:, :2], ds["as_printed_position"].values[k], atol=1e-12)
+        assert np.allclose(m.points[:, :2] + m.point_data["displacement"][:, :2],
+                           ds["final_position"].values[k], atol=1e-12)
+        assert np.all(m.cell_data["length"][0] == ds["design_value"].values[k, 0])
+        assert np.all(m.cell_data["metric"][0] == float(ds["metric"][k]))

@@ -133,6 +133,52 @@ def _cells(ds):
     return [meshio.CellBlock(kind, ds["connectivity"].values[:, order].astype(np.int64))]
 
 
+#: an element family from (dimension, nodes per element), for records that keep only the
+#: connectivity (the design record)
+_FAMILY = {(2, 3): "tri3", (2, 4): "quad4", (2, 9): "quad9", (3, 8): "hex8", (3, 27): "hex27"}
+
+
+def _pvd(path: Path, rows: list[tuple[float, str]]) -> Path:
+    """A ParaView collection: one dataset per (time, file)."""
+    lines = [f'    <DataSet timestep="{t:.17g}" part="0" file="{name}"/>' for t, name in rows]
+    path.write_text('<?xml version="1.0"?>\n<!-- fourdp: mm, s, MPa -->\n'
+                    '<VTKFile type="Collection" version="0.1">\n  <Collection>\n'
+                    + "\n".join(lines) + "\n  </Collection>\n</VTKFile>\n", encoding="utf-8")
+    return path
+
+
+def export_design(ds, out_dir: str | Path, stem: str) -> list[Path]:
+    """A design record (``studyctl design``): one ``.vtu`` per evaluation — the as-printed
+    part, ``displacement`` to its final shape (ParaView: Warp By Vector), the design values,
+    metric and objective as constant cell data (meshio's VTU writer drops field data) — in a
+    ``.pvd`` whose time is the iteration."""
+    import meshio
+    out_dir = Path(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    conn = ds["connectivity"].values.astype(np.int64)
+    dim = ds["as_printed_position"].shape[-1]
+    family = _FAMILY.get((dim, conn.shape[1]))
+    if family is None:
+        raise UserError(f"cannot export {conn.shape[1]}-node elements in {dim}D")
+    kind, order = VTK_ORDER[family]
+    cells = [meshio.CellBlock(kind, conn[:, order])]
+    names = [str(v) for v in ds["variable"].values]
+    rows, files = [], []
+    for k, it in enumerate(ds["iteration"].values):
+        X0 = ds["as_printed_position"].values[k]
+        X1 = ds["final_position"].values[k]
+        pad = ((0, 0), (0, 3 - dim))
+        values = dict(zip(names, ds["design_value"].values[k])) | {
+            "metric": float(ds["metric"][k]), "objective": float(ds["objective"][k])}
+        vtu = out_dir / f"{stem}_fields_{int(it):04d}.vtu"
+        meshio.write(str(vtu), meshio.Mesh(
+            np.pad(X0, pad), cells, point_data={"displacement": np.pad(X1 - X0, pad)},
+            cell_data={n: [np.full(len(conn), v)] for n, v in values.items()}))
+        files.append(vtu)
+        rows.append((float(it), vtu.name))
+    return [_pvd(out_dir / f"{stem}_fields.pvd", rows)] + files
+
+
 def _flat(cell: dict) -> dict:
     """Cell data as meshio wants it: one array per block, tensors as 9 components."""
     return {k: [v.reshape(v.shape[0], -1) if v.ndim == 3 else v] for k, v in cell.items()}
@@ -151,7 +197,6 @@ def export(ds, model, out_dir: str | Path, stem: str, fmt: str = "xdmf") -> list
                     ((0, 0), (0, 3 - ds["reference_position"].shape[1])))
     cells = _cells(ds)
     fields = frame_fields(ds, model)
-    units = {"units": "mm, s, MPa"}
     stem = f"{stem}_fields"          # never the result's own name (a .h5 beside it)
     if fmt == "xdmf":
         path = out_dir / f"{stem}.xdmf"
@@ -161,15 +206,11 @@ def export(ds, model, out_dir: str | Path, stem: str, fmt: str = "xdmf") -> list
             for t, point, cell in fields:
                 writer.write_data(t, point_data=point, cell_data=_flat(cell))
         return [path, path.with_suffix(".h5")]
-    pvd = out_dir / f"{stem}.pvd"
     files, rows = [], []
     for k, (t, point, cell) in enumerate(fields):
         vtu = out_dir / f"{stem}_{k:04d}.vtu"
         meshio.write(str(vtu), meshio.Mesh(points, cells, point_data=point,
-                                           cell_data=_flat(cell), field_data={}))
+                                           cell_data=_flat(cell)))
         files.append(vtu)
-        rows.append(f'    <DataSet timestep="{t:.17g}" part="0" file="{vtu.name}"/>')
-    pvd.write_text('<?xml version="1.0"?>\n<!-- fourdp: ' + units["units"] + ' -->\n'
-                   '<VTKFile type="Collection" version="0.1">\n  <Collection>\n'
-                   + "\n".join(rows) + "\n  </Collection>\n</VTKFile>\n", encoding="utf-8")
-    return [pvd] + files
+        rows.append((t, vtu.name))
+    return [_pvd(out_dir / f"{stem}.pvd", rows)] + files
