@@ -205,3 +205,28 @@ def test_a_design_record_exports_every_evaluation_with_its_design_values(tmp_pat
                            ds["final_position"].values[k], atol=1e-12)
         assert np.all(m.cell_data["length"][0] == ds["design_value"].values[k, 0])
         assert np.all(m.cell_data["metric"][0] == float(ds["metric"][k]))
+
+
+def test_the_3d_gripper_exports_every_field_on_triquadratic_hexahedra(tmp_path):
+    """studies/gripper3d_model.toml (hex27) on a coarse 13 × 11 × 5 grid: the XDMF series
+    holds every field for every output time, the displacements to round-off."""
+    from fourdp.design import paths
+    from fourdp.export import export
+    from fourdp.modelfile import build_model, read_model_data
+    source = ROOT / "studies" / "gripper3d_model.toml"
+    spec = build_model(paths.with_values(read_model_data(source), {"mesh.nodes": [13, 11, 5]},
+                                         numbers_only=False), source)
+    spec.model.simulate(spec.times, spec.options).write(tmp_path / "gripper.h5")
+    ds = fourdp.open_result(tmp_path / "gripper.h5")
+    xdmf, _ = export(ds, spec.model, tmp_path, "gripper")
+    with meshio.xdmf.TimeSeriesReader(str(xdmf)) as reader:
+        points, cells = reader.read_points_cells()
+        assert cells[0].type == "hexahedron27"
+        assert np.allclose(points, ds["reference_position"].values, atol=1e-12)
+        assert reader.num_steps == ds["time"].size
+        t, point, cell = reader.read_data(reader.num_steps - 1)
+    assert np.allclose(point["displacement"], ds["displacement"].values[-1], atol=1e-12)
+    for name in ("green_lagrange_strain", "free_strain", "pk2_stress", "cauchy_stress"):
+        assert cell[name][0].shape == (len(cells[0].data), 9), name
+    assert cell["von_mises"][0].shape == (len(cells[0].data),)
+    assert np.abs(cell["cauchy_stress"][0]).max() > 0 and np.all(np.isfinite(cell["von_mises"][0]))
