@@ -230,3 +230,28 @@ def test_the_3d_gripper_exports_every_field_on_triquadratic_hexahedra(tmp_path):
         assert cell[name][0].shape == (len(cells[0].data), 9), name
     assert cell["von_mises"][0].shape == (len(cells[0].data),)
     assert np.abs(cell["cauchy_stress"][0]).max() > 0 and np.all(np.isfinite(cell["von_mises"][0]))
+
+
+def test_a_study_record_exports_each_cases_evaluations_with_its_sweep_values(tmp_path):
+    """Table 1 (studyctl run, 6 cases): per case a .pvd of its evaluations, the meshes of
+    different h unpadded, each element carrying h and the target."""
+    record = tmp_path / "t1.h5"
+    subprocess.run([str(STUDYCTL), "run", str(ROOT / "studies" / "table1.toml"), "--output",
+                    str(record), "--json"], capture_output=True)        # exit 4: one out of reach
+    run = subprocess.run([str(STUDYCTL), "export", str(record), "--out", str(tmp_path / "s")],
+                         capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    ds = fourdp.open_study(record)
+    for i, h in enumerate(ds["h"].values):
+        for j, target in enumerate(ds["target"].values):
+            case = ds.isel(h=i, target=j)
+            done = np.flatnonzero(~np.isnan(case["design_value"].values[:, 0]))
+            pvd = tmp_path / "s" / f"t1_{case['case'].item()}_fields.pvd"
+            sets = ET.parse(pvd).getroot().findall(".//DataSet")
+            assert len(sets) == done.size
+            m = meshio.read(pvd.parent / sets[-1].get("file"))
+            n = m.points.shape[0]
+            assert np.allclose(m.points[:, :2], case["as_printed_position"].values[done[-1]][:n])
+            assert not np.isnan(m.points).any()
+            assert np.all(m.cell_data["h"][0] == h) and np.all(m.cell_data["target"][0] == target)
+            assert np.all(m.cell_data["length"][0] == case["design_value"].values[done[-1], 0])

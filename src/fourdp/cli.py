@@ -383,7 +383,7 @@ def plot(app: App, record_file: str, outdir: str | None, times: str | None, fiel
 
 
 @studyctl.command("export")
-@click.argument("result_file", metavar="RESULT.h5 | DESIGN.h5")
+@click.argument("result_file", metavar="RESULT.h5 | DESIGN.h5 | STUDY.h5")
 @click.option("--format", "fmt", type=click.Choice(["xdmf", "vtu"]), default="xdmf",
               show_default=True, help="XDMF + HDF5, or a .pvd beside one .vtu per time.")
 @click.option("--out", "out_dir", type=click.Path(file_okay=False),
@@ -394,23 +394,29 @@ def plot(app: App, record_file: str, outdir: str | None, times: str | None, fiel
 def export_command(app: App, result_file: str, fmt: str, out_dir: str | None,
                    model_file: str | None) -> None:
     """Write a simulation result's fields for ParaView (displacement, Green–Lagrange and
-    free strain, PK2 and Cauchy stress, von Mises, material, at every output time), or a
-    design record's evaluations (as printed, displaced to the final shape, design values)."""
-    from .export import export, export_design, model_of
+    free strain, PK2 and Cauchy stress, von Mises, material, at every output time), or the
+    evaluations of a design or study record (as printed, displaced to the final shape,
+    design values)."""
+    from .export import export, export_design, export_study, model_of
     from .results import is_result_file, open_result
+    from .study.record import is_study_record, open_study
     where = Path(out_dir) if out_dir else Path(result_file).parent
     if is_result_file(result_file):
         ds = open_result(result_file)
         files = export(ds, model_of(ds, app.plugins, result_file, model_file), where,
                        Path(result_file).stem, fmt)
+    elif is_study_record(result_file):
+        files = export_study(open_study(result_file), where, Path(result_file).stem)
     else:
         from .design.record import is_design_record, open_design
         if Path(result_file).exists() and not is_design_record(result_file):
             raise UserError("neither a simulation result (studyctl simulate) nor a design "
-                            "record (studyctl design)", file=result_file)
+                            "or study record (studyctl design, studyctl run)",
+                            file=result_file)
         files = export_design(open_design(result_file), where, Path(result_file).stem)
-    app.out().print(f"wrote {files[0]} (open this in ParaView)"
-                    + (f" and {len(files) - 1} more" if len(files) > 1 else ""))
+    opened = [p for p in files if p.suffix in (".xdmf", ".pvd")]
+    app.out().print(f"wrote {', '.join(map(str, opened))} (open in ParaView) and "
+                    f"{len(files) - len(opened)} data files")
 
 
 # -- design studies (fourdp.study) --------------------------------------------------------

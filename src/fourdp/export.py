@@ -152,31 +152,58 @@ def export_design(ds, out_dir: str | Path, stem: str) -> list[Path]:
     part, ``displacement`` to its final shape (ParaView: Warp By Vector), the design values,
     metric and objective as constant cell data (meshio's VTU writer drops field data) — in a
     ``.pvd`` whose time is the iteration."""
+    return _evaluations(ds, Path(out_dir), f"{stem}_fields")
+
+
+def export_study(ds, out_dir: str | Path, stem: str) -> list[Path]:
+    """A study record (``studyctl run``): :func:`export_design` for every case that has
+    evaluations, ``<stem>_<case>_fields.pvd`` (the case's sweep values as cell data too);
+    the files written, the cases' collections first."""
+    dims = [d for d in ds["case"].dims]
+    pvds, files = [], []
+    for index in np.ndindex(*ds["case"].shape):
+        case = ds.isel(dict(zip(dims, index)))
+        done = ~np.isnan(case["design_value"].values).any(axis=1)
+        if not done.any():
+            continue                        # failed before its first evaluation
+        sweep = {d: float(case[d]) for d in dims}
+        out = _evaluations(case.isel(iteration=np.flatnonzero(done)), Path(out_dir),
+                           f"{stem}_{case['case'].item()}_fields", sweep)
+        pvds.append(out[0])
+        files += out[1:]
+    if not pvds:
+        raise UserError("no case of the study has an evaluation yet")
+    return pvds + files
+
+
+def _evaluations(ds, out_dir: Path, stem: str, constants: dict | None = None) -> list[Path]:
     import meshio
-    out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
     conn = ds["connectivity"].values.astype(np.int64)
+    conn = conn[(conn >= 0).all(axis=1)]          # a study pads smaller meshes with −1
+    used = np.unique(conn)
     dim = ds["as_printed_position"].shape[-1]
     family = _FAMILY.get((dim, conn.shape[1]))
     if family is None:
         raise UserError(f"cannot export {conn.shape[1]}-node elements in {dim}D")
     kind, order = VTK_ORDER[family]
+    nodes = used.max() + 1                        # (and its unused, padded nodes)
     cells = [meshio.CellBlock(kind, conn[:, order])]
     names = [str(v) for v in ds["variable"].values]
     rows, files = [], []
     for k, it in enumerate(ds["iteration"].values):
-        X0 = ds["as_printed_position"].values[k]
-        X1 = ds["final_position"].values[k]
+        X0 = ds["as_printed_position"].values[k][:nodes]
+        X1 = ds["final_position"].values[k][:nodes]
         pad = ((0, 0), (0, 3 - dim))
-        values = dict(zip(names, ds["design_value"].values[k])) | {
+        values = (constants or {}) | dict(zip(names, ds["design_value"].values[k])) | {
             "metric": float(ds["metric"][k]), "objective": float(ds["objective"][k])}
-        vtu = out_dir / f"{stem}_fields_{int(it):04d}.vtu"
+        vtu = out_dir / f"{stem}_{int(it):04d}.vtu"
         meshio.write(str(vtu), meshio.Mesh(
             np.pad(X0, pad), cells, point_data={"displacement": np.pad(X1 - X0, pad)},
             cell_data={n: [np.full(len(conn), v)] for n, v in values.items()}))
         files.append(vtu)
         rows.append((float(it), vtu.name))
-    return [_pvd(out_dir / f"{stem}_fields.pvd", rows)] + files
+    return [_pvd(out_dir / f"{stem}.pvd", rows)] + files
 
 
 def _flat(cell: dict) -> dict:
