@@ -339,6 +339,9 @@ class _Obstacle(Term):
         """Signed distance (mm) of every listed node from the obstacle (< 0: inside)."""
         return self._gap(self.X[self.nodes] + u.reshape(-1, self.dim)[self.nodes])[0]
 
+    def node_gaps(self, u):
+        return self.nodes, self.gaps(u)
+
     def evaluate(self, u, t):
         x = self.X[self.nodes] + u.reshape(-1, self.dim)[self.nodes]
         g, n, H = self._gap(x)

@@ -255,3 +255,25 @@ def test_a_study_record_exports_each_cases_evaluations_with_its_sweep_values(tmp
             assert not np.isnan(m.points).any()
             assert np.all(m.cell_data["h"][0] == h) and np.all(m.cell_data["target"][0] == target)
             assert np.all(m.cell_data["length"][0] == case["design_value"].values[done[-1], 0])
+
+
+def test_a_contact_term_exports_the_gap_of_every_node_it_watches(tmp_path):
+    """small.toml with a rigid floor 0.3 mm below: gap_rigid_plane = (x − p)·n at every
+    node (all watched), the part's current positions from the result."""
+    text = (ROOT / "tests" / "data" / "small.toml").read_text(encoding="utf-8")
+    model_file = tmp_path / "floor.toml"
+    model_file.write_text(text + '\n[[terms]]\nkind = "rigid_plane"\npoint = [0.0, -0.3]\n'
+                          'normal = [0.0, 1.0]\nstiffness = 50.0\n', encoding="utf-8")
+    result = tmp_path / "floor.h5"
+    subprocess.run([str(STUDYCTL), "simulate", str(model_file), "--output", str(result)],
+                   check=True, capture_output=True)
+    run = subprocess.run([str(STUDYCTL), "export", str(result), "--out", str(tmp_path / "x")],
+                         capture_output=True, text=True)
+    assert run.returncode == 0, run.stderr
+    ds = fourdp.open_result(result)
+    with meshio.xdmf.TimeSeriesReader(str(tmp_path / "x" / "floor_fields.xdmf")) as reader:
+        reader.read_points_cells()
+        _, point, _ = reader.read_data(reader.num_steps - 1)
+    y = ds["position"].values[-1][:, 1]
+    assert np.allclose(point["gap_rigid_plane"], y + 0.3, rtol=0, atol=1e-12)
+    assert point["gap_rigid_plane"].min() < 0.05       # the tip comes down to the floor

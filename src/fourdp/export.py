@@ -7,7 +7,9 @@ From a result file (``studyctl simulate``) and the model it ran, per output time
   E, ``free_strain`` ε⁴ᴰ (the stimulus strain of the material at that time),
   ``pk2_stress`` S and ``cauchy_stress`` σ = F S Fᵀ / det F (MPa), ``von_mises`` of σ
   (MPa; in 2D of the in-plane components), ``material`` (its index in the model);
-  tensors as 3 × 3 (zero-padded in 2D).
+  tensors as 3 × 3 (zero-padded in 2D);
+* point data ``gap_<term>`` for each contact term (a rigid plane or circle): the signed gap
+  (mm, < 0 in contact) of the nodes it watches, NaN at the others.
 
 The Kelvin–Voigt stress needs the strain rate: Ė is the backward difference of the output
 frames (exact at rest, where the viscous part vanishes; 0 at the first frame), the free
@@ -88,6 +90,22 @@ def von_mises(sigma: np.ndarray) -> np.ndarray:
     return np.sqrt(1.5 * np.einsum("...ij,...ij->...", s, s))
 
 
+def contact_gaps(model, U: np.ndarray) -> dict[str, np.ndarray]:
+    """``gap_<term>`` per contact term (:meth:`fourdp.fe.terms.Term.node_gaps`): the signed
+    gap (mm, < 0 in contact) at the nodes it watches, NaN elsewhere."""
+    out = {}
+    for k, term in enumerate(model.terms):
+        found = term.node_gaps(U.ravel())
+        if found is None:
+            continue
+        nodes, gaps = found
+        values = np.full(U.shape[0], np.nan)
+        values[np.asarray(nodes, int)] = gaps
+        name = f"gap_{term.kind or type(term).__name__}"
+        out[name if name not in out else f"{name}_{k}"] = values
+    return out
+
+
 def frame_fields(ds, model) -> list[tuple[float, dict, dict]]:
     """Per output time: (t, point data, cell data) — see the module's list."""
     X = ds["reference_position"].values
@@ -103,7 +121,8 @@ def frame_fields(ds, model) -> list[tuple[float, dict, dict]]:
         J = np.linalg.det(F)
         sigma = np.einsum("eqik,eqkl,eqjl->eqij", F, S, F) / J[..., None, None]
         sigma3 = _pad(_cell_mean(sigma, w))
-        point = {"displacement": np.pad(U, ((0, 0), (0, 3 - U.shape[1])))}
+        point = {"displacement": np.pad(U, ((0, 0), (0, 3 - U.shape[1])))} | \
+            contact_gaps(model, U)
         cell = {"material": np.asarray(ds["element_material"].values, np.int64),
                 "green_lagrange_strain": _pad(_cell_mean(E, w)),
                 "free_strain": _pad(st.e4),

@@ -49,6 +49,11 @@ class Term:
         strings; units in the keys), e.g. a contact force; None reports nothing."""
         return None
 
+    def node_gaps(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+        """A contact term's (nodes, signed gaps in mm: < 0 in contact) at displacements
+        u (ndof,), for ``studyctl export``; None for a term without gaps."""
+        return None
+
     @classmethod
     def from_table(cls, table, select_nodes) -> "Term":
         """Build from a ``[[terms]]`` table; ``select_nodes(table, key)`` resolves a node
