@@ -4,7 +4,7 @@ VENV    ?= .venv
 PY      := $(VENV)/bin/python
 STAMP   := $(VENV)/.installed-stamp
 
-.PHONY: setup demo test bench lint clean bench-diagnose bench-diagnose-same
+.PHONY: setup demo test browser bench lint clean bench-diagnose bench-diagnose-same
 
 $(STAMP): pyproject.toml
 	python3 -m venv $(VENV)
@@ -29,9 +29,22 @@ demo: $(STAMP)
 # out first-come so that no core idles at the end), then the kernel tests again with the
 # JIT off, so that the kernels' Python source is what the NumPy references check (a numba
 # miscompile would differ).
-test: $(STAMP)
+test: $(STAMP) browser
 	$(PY) -m pytest -q -n auto --dist worksteal
 	NUMBA_DISABLE_JIT=1 $(PY) -m pytest -q tests/fe/test_kernels.py tests/fe/test_contact.py
+
+# Chromium and its driver for the dashboard's browser test (Debian's packages), installed
+# when this runs as root (as CI does) and they are missing; the test skips without them.
+browser:
+	@if [ "$$(id -u)" = 0 ] && ! command -v chromedriver >/dev/null 2>&1 && \
+	    command -v apt-get >/dev/null 2>&1; then \
+	  echo "installing chromium and chromium-driver (apt-get) for the dashboard test"; \
+	  export DEBIAN_FRONTEND=noninteractive; \
+	  timeout 900 apt-get install -y -q chromium chromium-driver >/dev/null 2>&1 || \
+	  { timeout 300 apt-get update -q >/dev/null 2>&1; \
+	    timeout 900 apt-get install -y -q chromium chromium-driver >/dev/null 2>&1; } || \
+	  echo "no chromium: the dashboard's browser test will skip"; \
+	fi
 
 bench: $(STAMP)
 	$(PY) -m pip install -q -e '.[bench]'

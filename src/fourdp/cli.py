@@ -419,6 +419,23 @@ def export_command(app: App, result_file: str, fmt: str, out_dir: str | None,
                     f"{len(files) - len(opened)} data files")
 
 
+@studyctl.command("serve")
+@click.argument("runs", required=False, default="runs", metavar="[RUNS_DIR]")
+@click.option("--port", type=click.IntRange(1, 65535), default=8765, show_default=True)
+@click.option("--host", default="127.0.0.1", show_default=True,
+              help="Where to listen; anything but this machine has to be asked for.")
+def serve_command(runs: str, port: int, host: str) -> None:
+    """A live dashboard of the studies in RUNS_DIR (default: runs): cases, convergence
+    plots, results tables, also as JSON (/api/studies). Reads, never writes."""
+    if not Path(runs).is_dir():
+        raise UserError("not a folder", file=runs)
+    import uvicorn
+
+    from .dashboard.app import make_app
+    click.echo(f"serving {runs} at http://{host}:{port}/ (Ctrl-C stops)", err=True)
+    uvicorn.run(make_app(runs), host=host, port=port, log_level="warning")
+
+
 # -- design studies (fourdp.study) --------------------------------------------------------
 
 EXIT_CASES_FAILED, EXIT_INTERRUPTED = 5, 130
@@ -551,17 +568,14 @@ def table_command(app: App, record_file: str, measured: str | None, csv_out: str
                   md_out: str | None, as_json: bool) -> None:
     """Print a study's paper-style table (e.g. Table 1) and write it as CSV / Markdown."""
     from .study import open_study
-    from .study.tables import case_table, read_measured, to_csv, to_markdown, to_rich
+    from .study.tables import case_table, read_measured, to_csv, to_json, to_markdown, to_rich
 
     ds = open_study(record_file)
     values = read_measured(measured, ds) if measured else None
     table = case_table(ds, measured=values)
     out = app.err() if as_json else app.out()
     if as_json:
-        click.echo(json.dumps({"title": table.title, "columns": table.headers, "rows": [
-            dict(zip(table.headers, [None if isinstance(v, float) and v != v else v
-                                     for v in row]), status=st, note=note)
-            for row, st, note in zip(table.rows, table.status, table.notes)]}))
+        click.echo(json.dumps(to_json(table)))
     else:
         out.print(to_rich(table))
     for path, text in ((csv_out, to_csv(table) if csv_out else ""),

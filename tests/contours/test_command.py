@@ -79,7 +79,7 @@ def test_a_mistake_is_one_line_and_exit_2_by_either_name(tmp_path, command, args
 def test_studyctl_help_lists_every_workflow_the_readme_names():
     out = subprocess.run([str(STUDYCTL), "--help"], capture_output=True, text=True).stdout
     for command in ("simulate", "design", "plot", "run", "status", "table", "plugins",
-                    "diagnose", "uncertainty", "fit-strain", "contours"):
+                    "diagnose", "uncertainty", "fit-strain", "contours", "export", "serve"):
         assert f"\n  {command} " in out, command
     sub = subprocess.run([str(STUDYCTL), "contours", "--help"], capture_output=True,
                          text=True).stdout

@@ -18,7 +18,7 @@ sweep axis plus ``measured``; '#' lines are comments; several rows for one case 
 samples) give mean ± sample standard deviation (n).
 
 The same table prints on the terminal (rich), and writes as CSV (raw numbers, full
-precision, plus status and note) and as Markdown.
+precision, plus status and note), as Markdown and as JSON (the dashboard, ``--json``).
 """
 
 from __future__ import annotations
@@ -336,6 +336,15 @@ def to_markdown(table: CaseTable) -> str:
     for r in cells:
         lines.append("| " + " | ".join(esc(c) for c in r) + " |")
     return "\n".join(lines) + "\n"
+
+
+def to_json(table: CaseTable) -> dict:
+    """The table as one JSON-ready object: title, columns, one row per case (NaN: null)
+    with its status and note."""
+    return {"title": table.title, "columns": table.headers, "rows": [
+        dict(zip(table.headers, [None if isinstance(v, float) and v != v else v
+                                 for v in row]), status=st, note=note)
+        for row, st, note in zip(table.rows, table.status, table.notes)]}
 
 
 def to_csv(table: CaseTable) -> str:
