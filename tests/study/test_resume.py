@@ -69,10 +69,13 @@ def test_interrupted_run_resumes_without_resimulating(small_reference, plugins, 
 def test_kill_9_at_random_moments_then_resume_equals_uninterrupted(small_reference, tmp_path):
     """SIGKILL the whole `studyctl run` process at seeded random moments, four times, once
     also tearing the last journal frame as a kill inside a write would; then let it finish.
-    (The study has ~36 journal records; the four kills come after at most 32.)"""
+    (The study has ~36 journal records; every kill comes at least three records before
+    the uninterrupted run's last, so that none can land after the run has ended.)"""
     study = make_dir(tmp_path)
     out = tmp_path / "runs" / "small.h5"
     journal = RunJournal(out).dir
+    ref = open_study(small_reference)
+    latest = int(ref.iterations.sum()) + 2 * ref["case"].size - 3   # start + end per case
     rng = random.Random(20261213)
     cmd = [str(STUDYCTL), "run", "small.toml", "--executor", "serial"]
     killed = 0
@@ -82,7 +85,7 @@ def test_kill_9_at_random_moments_then_resume_equals_uninterrupted(small_referen
         # a random moment: after a random number (1–8) of further journal records, then
         # a random fraction of half the time between two records (machine-speed independent)
         n = _records(journal)
-        target = n + rng.randint(1, 8)
+        target = min(n + rng.randint(1, 8), latest)
         t0 = last = time.monotonic()
         gap = 0.05                             # s between two records, as last observed
         while proc.poll() is None and n < target and time.monotonic() - t0 < 120:

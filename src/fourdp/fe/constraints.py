@@ -10,7 +10,6 @@ with Lagrange multipliers, so both see one definition.
 from __future__ import annotations
 
 from dataclasses import dataclass, field
-from typing import Callable
 
 import numpy as np
 import scipy.sparse as sp

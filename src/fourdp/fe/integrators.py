@@ -649,10 +649,9 @@ def _implicit(model, times, opt, progress, observer=None, schedule=None):
         schedule = np.asarray(schedule, float)
         if schedule.size == 0 or abs(schedule[-1] - times[-1]) > 1e-9 * max(1.0, abs(times[-1])):
             raise UserError("a step schedule must end at the last output time")
-    ndof, nel = solver.ndof, model.mesh.n_elements
+    ndof = solver.ndof
     t0, t_end = float(times[0]), float(times[-1])
     st0 = model.material_state(t0)
-    nq = model.geometry.wdet.shape[1]
     if solver.engine == "band":       # the engine's own serial pass (no threaded kernel)
         eve0 = solver.initial_strain(st0)
     else:
