@@ -253,6 +253,18 @@ def _no_hooks(path: Path) -> str:
     return message
 
 
+_PER_PROCESS: dict[tuple, Plugins] = {}
+
+
+def worker_plugins(plugin_dirs: tuple = ()) -> Plugins:
+    """One plugin manager per process and set of plugin folders, built once and reused —
+    by every case a study worker runs, and by a design problem unpickled in a worker."""
+    key = tuple(plugin_dirs)
+    if key not in _PER_PROCESS:
+        _PER_PROCESS[key] = plugin_manager(plugin_dirs)
+    return _PER_PROCESS[key]
+
+
 def _load_entry_points(pm: pluggy.PluginManager, distributions: dict) -> list[PluginFailure]:
     """Register every ``fourdp`` entry point, one at a time: one that fails to import is
     a :class:`PluginFailure`, not an exception (pluggy's ``load_setuptools_entrypoints``

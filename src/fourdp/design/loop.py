@@ -74,7 +74,7 @@ class DesignSimulator:
         return {"spec": self.spec, "plugin_dirs": self.plugin_dirs}
 
     def __setstate__(self, state):
-        from ..study.case import worker_plugins
+        from ..plugins import worker_plugins
         self.__dict__.update(state)
         self._plugins = worker_plugins(self.plugin_dirs)
         self.last_model = self.last_result = self.last_x = None

@@ -35,19 +35,8 @@ from ..design.loop import run_design
 from ..design.problem import Evaluation
 from ..design.record import OPTIONAL_ROWS, outcome_attrs
 from ..errors import SolverError, UserError
-from ..plugins import Plugins, plugin_manager
+from ..plugins import Plugins, worker_plugins
 from .studyfile import CaseTask
-
-_PLUGINS: dict[tuple, Plugins] = {}
-
-
-def worker_plugins(plugin_dirs: tuple = ()) -> Plugins:
-    """One plugin manager per worker process (built once, reused by every case)."""
-    key = tuple(plugin_dirs)
-    if key not in _PLUGINS:
-        _PLUGINS[key] = plugin_manager(plugin_dirs)
-    return _PLUGINS[key]
-
 
 def _seeded(rec: dict) -> Evaluation:
     """A journaled evaluation as the design problem replays it (a record written before
