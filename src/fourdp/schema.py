@@ -29,6 +29,13 @@ VARIABLES: dict[str, tuple[tuple[str, ...], str, str]] = {
     "signed_metric": (("iteration",), "", "the metric with its natural sign (root finding; unit in the metric attr)"),
     "history_time": (("iteration", "time"), "s", "output times of the simulation (study histories = true)"),
     "history_position": (("iteration", "time", "node", "axis"), "mm", "nodal positions at every output time (study histories = true)"),
+    # rows only designs with sensitivities or several metrics hold; their units depend on
+    # the design's metrics and variables (fourdp.design.record.row_attrs)
+    "metrics": (("iteration", "quantity"), "", "every metric of the design: the objectives', then the constraints'"),
+    "metric_jacobian": (("iteration", "quantity", "variable"), "", "d(metric)/d(design variable) from the direct sensitivities"),
+    "objective_gradient": (("iteration", "variable"), "", "dJ/d(design variable) from the direct sensitivities"),
+    "residuals": (("iteration", "residual"), "", "the objectives as residuals r with sum r^2 = J: (D - T)/s, or a metric's own residuals / s when its target is 0"),
+    "residual_jacobian": (("iteration", "residual", "variable"), "", "dr/d(design variable) from the direct sensitivities"),
     # one entry per case of a design study; in a study record (fourdp.open_study) every
     # variable, these and the ones above, gets the sweep's dims in front: (h, target, ...)
     "case": ((), "", "key of the case's group in the study record (cases/<key>)"),

@@ -36,34 +36,17 @@ _ROWS = ("design_value", "metric", "objective", "wall_time", "steps", "newton_it
          "final_position", "as_printed_position")
 
 #: rows a record holds only when an evaluation has them: the
-#: :class:`~fourdp.design.problem.Evaluation` attribute → record name, and each row's dims
-#: and long name (its units depend on the design's metrics and variables: :func:`row_attrs`)
+#: :class:`~fourdp.design.problem.Evaluation` attribute → record name (their dims and long
+#: names are in :mod:`fourdp.schema`; their units depend on the design's metrics and
+#: variables: :func:`row_attrs`)
 OPTIONAL_ROWS = {"metrics": "metrics", "jacobian": "metric_jacobian",
                  "gradient": "objective_gradient", "residuals": "residuals",
                  "residual_jacobian": "residual_jacobian"}
-VARIABLES = {
-    "metrics": (("iteration", "quantity"),
-                "every metric of the design: the objectives', then the constraints'"),
-    "metric_jacobian": (("iteration", "quantity", "variable"),
-                        "d(metric)/d(design variable) from the direct sensitivities"),
-    "objective_gradient": (("iteration", "variable"),
-                           "dJ/d(design variable) from the direct sensitivities"),
-    "residuals": (("iteration", "residual"),
-                  "the objectives as residuals r with sum r^2 = J: (D - T)/s, or a metric's "
-                  "own residuals / s when its target is 0"),
-    "residual_jacobian": (("iteration", "residual", "variable"),
-                          "dr/d(design variable) from the direct sensitivities"),
-}
-
-
-def row_dims(name: str) -> tuple[str, ...]:
-    return VARIABLES[name][0] if name in VARIABLES else schema.dims(name)
-
 
 def row_attrs(name: str, metric_units: list[str], variable_units: list[str]) -> dict:
     """Units and long name of a row, from the design's metric and variable units: one
     unit when every entry has the same, else a JSON list (of lists for a jacobian)."""
-    if name not in VARIABLES:
+    if name not in OPTIONAL_ROWS.values():
         return schema.attrs(name)
     J = f"{metric_units[0]}^2" if len(metric_units) == 1 and metric_units[0] else "1"
     units = {"metrics": metric_units,
@@ -73,7 +56,8 @@ def row_attrs(name: str, metric_units: list[str], variable_units: list[str]) -> 
              "residual_jacobian": [_per("1", v) for v in variable_units]}[name]
     flat = [str(u) for u in np.ravel(np.array(units, dtype=object))]
     one = len(set(flat)) == 1
-    return {"units": flat[0] if one else json.dumps(units), "long_name": VARIABLES[name][1]}
+    return {"units": flat[0] if one else json.dumps(units),
+            "long_name": schema.attrs(name)["long_name"]}
 
 
 def _per(a: str, b: str) -> str:
@@ -195,7 +179,7 @@ def read_iterations(group: h5py.Group) -> xr.Dataset:
         data[name] = xr.Variable(schema.dims(name), group[name][()], attrs=a)
     for name in OPTIONAL_ROWS.values():
         if name in group:
-            data[name] = xr.Variable(row_dims(name), group[name][()],
+            data[name] = xr.Variable(schema.dims(name), group[name][()],
                                      attrs=dict(group[name].attrs))
     if "connectivity" in group:
         data["connectivity"] = xr.Variable(schema.dims("connectivity"),

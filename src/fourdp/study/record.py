@@ -46,7 +46,7 @@ import numpy as np
 from .. import schema
 from ..atomic import replacing
 from ..design.record import (_ROWS, OPTIONAL_ROWS, IterationLog, quantity_coords,
-                             row_attrs, row_dims)
+                             row_attrs)
 from ..errors import UserError
 from .journal import RunJournal
 from .manifest import FORMAT, check_manifest
@@ -435,7 +435,7 @@ def to_dataset(record: StudyRecord) -> xr.Dataset:
     for name, values in rows.items():
         a = row_attrs(name, metric_units, var_units) if name in OPTIONAL_ROWS.values() \
             else _attrs(name, metric_unit, var_units)
-        data[name] = xr.Variable(dims + row_dims(name), values, attrs=a)
+        data[name] = xr.Variable(dims + schema.dims(name), values, attrs=a)
     data["connectivity"] = xr.Variable(dims + schema.dims("connectivity"), connectivity,
                                        attrs=schema.attrs("connectivity"))
     coords = {}
