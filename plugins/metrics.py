@@ -112,17 +112,6 @@ def row(model, name: str) -> np.ndarray:
     return nodes[np.argsort(X[nodes, 0], kind="stable")]
 
 
-def _options(table, names):
-    """Read the optional point/row options a metric accepts, then reject unknown ones."""
-    values = {}
-    if table is not None:
-        for n in names:
-            if n in table:
-                values[n] = table.raw(n)
-        table.finish()
-    return values
-
-
 def _last(positions) -> np.ndarray:
     """The last frame of a history (or a single frame) as a float copy."""
     P = np.asarray(positions, float)
@@ -185,13 +174,10 @@ class ChordFixed(fourdp.Metric):
     name = "chord_fixed"
     unit = "mm"
     description = "l_c: distance from the end of the fixed part to the free tip"
+    options = ("anchor", "tip")
 
     def __init__(self, anchor=None, tip="right_bottom"):
         self.anchor, self.tip = anchor, tip
-
-    @classmethod
-    def from_table(cls, table):
-        return cls(**_options(table, ("anchor", "tip")))
 
     def evaluate(self, positions, model):
         a = _point(positions, _anchor(model, self.anchor))
@@ -212,13 +198,10 @@ class BendingAngle(fourdp.Metric):
     name = "bending_angle"
     unit = "deg"
     description = "θ: angle from the horizontal of the line fixed part → tip (chord angle)"
+    options = ("anchor", "tip")
 
     def __init__(self, anchor=None, tip="right_top"):
         self.anchor, self.tip = anchor, tip
-
-    @classmethod
-    def from_table(cls, table):
-        return cls(**_options(table, ("anchor", "tip")))
 
     def _points(self, model):
         """(tip nodes, anchor nodes, base edge nodes or None for a fixed part)."""
@@ -284,6 +267,7 @@ class TipTangentAngle(fourdp.Metric):
     name = "tip_tangent_angle"
     unit = "deg"
     description = "θ_t: angle of the tangent at the tip of a node row (default bottom)"
+    options = ("row", "reference")
 
     REFERENCES = ("auto", "x", "start")
 
@@ -292,10 +276,6 @@ class TipTangentAngle(fourdp.Metric):
             raise UserError(f"unknown reference {reference!r}; allowed: "
                             + ", ".join(self.REFERENCES))
         self.row, self.reference = row, reference
-
-    @classmethod
-    def from_table(cls, table):
-        return cls(**_options(table, ("row", "reference")))
 
     def _parts(self, model):
         """(row nodes, start weights, tip weights, whether measured from the start)."""
@@ -358,13 +338,10 @@ class BendingAngleArc(fourdp.Metric):
     name = "bending_angle_arc"
     unit = "deg"
     description = "θ: angle swept by a circle fitted to the bent part of a node row"
+    options = ("anchor", "row")
 
     def __init__(self, anchor=None, row="bottom"):
         self.anchor, self.row = anchor, row
-
-    @classmethod
-    def from_table(cls, table):
-        return cls(**_options(table, ("anchor", "row")))
 
     def evaluate(self, positions, model):
         nodes = row(model, self.row)
@@ -388,15 +365,12 @@ class Displacement(fourdp.Metric):
     name = "displacement"
     unit = "mm"
     description = "displacement of a named point: one component or the magnitude"
+    options = ("point", "component")
 
     def __init__(self, point="right_bottom", component="magnitude"):
         if component not in COMPONENTS:
             raise UserError(f"unknown component {component!r}; allowed: {', '.join(COMPONENTS)}")
         self.point, self.component = point, component
-
-    @classmethod
-    def from_table(cls, table):
-        return cls(**_options(table, ("point", "component")))
 
     def _u(self, positions, model, nodes):
         return positions[:, nodes] - model.mesh.X[nodes][None]
@@ -429,13 +403,10 @@ class MaxDisplacement(Displacement):
 
     name = "max_displacement"
     description = "largest displacement over a node set (magnitude, or a component's absolute value)"
+    options = ("nodes", "component")
 
     def __init__(self, nodes="all", component="magnitude"):
         super().__init__(point=nodes, component=component)
-
-    @classmethod
-    def from_table(cls, table):
-        return cls(**_options(table, ("nodes", "component")))
 
     def evaluate(self, positions, model):
         nodes = model.mesh.node_set(self.point)
@@ -510,7 +481,6 @@ class ShapeDistance(fourdp.Metric):
         np.add.at(g, (nodes[j][:, None], np.arange(d)[None]), (1 - t)[:, None] * w)
         np.add.at(g, (nodes[j + 1][:, None], np.arange(d)[None]), t[:, None] * w)
         return g
-
 
     def residuals(self, positions, model):
         """Signed distances d_i/√m (2D; left of the row's direction positive), whose norm

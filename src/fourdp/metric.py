@@ -22,12 +22,20 @@ class Metric:
     unit: ClassVar[str] = ""
     description: ClassVar[str] = ""
 
+    #: the keys of the metric's options table (``[design.metric]``), passed to the
+    #: constructor as keyword arguments; any other key is refused, one left out keeps the
+    #: constructor's default
+    options: ClassVar[tuple[str, ...]] = ()
+
     @classmethod
     def from_table(cls, table) -> "Metric":
-        """Build from the metric's options table (``[design.metric]``); none by default."""
+        """Build from the metric's options table: its :attr:`options` (override for
+        options that need more than passing on)."""
+        values = {}
         if table is not None:
+            values = {name: table.raw(name) for name in cls.options if name in table}
             table.finish()
-        return cls()
+        return cls(**values)
 
     def evaluate(self, positions: np.ndarray, model) -> np.ndarray:
         raise NotImplementedError
