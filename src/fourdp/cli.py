@@ -348,10 +348,11 @@ def plot(app: App, record_file: str, outdir: str | None, times: str | None, fiel
     """Draw a design record (convergence of the variable and J, initial and final shapes)
     or a simulation result (deformed shapes coloured by a field, tip trajectories and,
     with --animate, the part moving)."""
-    from .results import is_result_file, open_result
+    from .records import record_kind
     base = Path(outdir) if outdir else Path(record_file).parent
     stem = Path(record_file).stem
-    if is_result_file(record_file):
+    if record_kind(record_file) == "result":
+        from .results import open_result
         from .viz.result_plots import animate, frames_at, plot_frames, plot_trajectories
         ds = open_result(record_file)
         try:
@@ -398,22 +399,25 @@ def export_command(app: App, result_file: str, fmt: str, out_dir: str | None,
     evaluations of a design or study record (as printed, displaced to the final shape,
     design values)."""
     from .export import export, export_design, export_study, model_of
-    from .results import is_result_file, open_result
-    from .study.record import is_study_record, open_study
-    where = Path(out_dir) if out_dir else Path(result_file).parent
-    if is_result_file(result_file):
+    from .records import record_kind
+    where, stem = Path(out_dir) if out_dir else Path(result_file).parent, Path(result_file).stem
+    kind = record_kind(result_file)
+    if kind == "result":
+        from .results import open_result
         ds = open_result(result_file)
-        files = export(ds, model_of(ds, app.plugins, result_file, model_file), where,
-                       Path(result_file).stem, fmt)
-    elif is_study_record(result_file):
-        files = export_study(open_study(result_file), where, Path(result_file).stem)
+        files = export(ds, model_of(ds, app.plugins, result_file, model_file), where, stem,
+                       fmt)
+    elif kind == "study":
+        from .study.record import open_study
+        files = export_study(open_study(result_file), where, stem)
+    elif kind == "design":
+        from .design.record import open_design
+        files = export_design(open_design(result_file), where, stem)
+    elif not Path(result_file).exists():
+        raise UserError("file not found", file=result_file)
     else:
-        from .design.record import is_design_record, open_design
-        if Path(result_file).exists() and not is_design_record(result_file):
-            raise UserError("neither a simulation result (studyctl simulate) nor a design "
-                            "or study record (studyctl design, studyctl run)",
-                            file=result_file)
-        files = export_design(open_design(result_file), where, Path(result_file).stem)
+        raise UserError("neither a simulation result (studyctl simulate) nor a design or "
+                        "study record (studyctl design, studyctl run)", file=result_file)
     opened = [p for p in files if p.suffix in (".xdmf", ".pvd")]
     app.out().print(f"wrote {', '.join(map(str, opened))} (open in ParaView) and "
                     f"{len(files) - len(opened)} data files")

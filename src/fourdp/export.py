@@ -121,8 +121,7 @@ def frame_fields(ds, model) -> list[tuple[float, dict, dict]]:
         J = np.linalg.det(F)
         sigma = np.einsum("eqik,eqkl,eqjl->eqij", F, S, F) / J[..., None, None]
         sigma3 = _pad(_cell_mean(sigma, w))
-        point = {"displacement": np.pad(U, ((0, 0), (0, 3 - U.shape[1])))} | \
-            contact_gaps(model, U)
+        point = {"displacement": _xyz(U)} | contact_gaps(model, U)
         cell = {"material": np.asarray(ds["element_material"].values, np.int64),
                 "green_lagrange_strain": _pad(_cell_mean(E, w)),
                 "free_strain": _pad(st.e4),
@@ -143,18 +142,24 @@ def _working_directory(path: Path):
         os.chdir(old)
 
 
-def _cells(ds):
-    import meshio
-    element = ds.attrs["element"]
-    if element not in VTK_ORDER:
-        raise UserError(f"cannot export {element} elements; allowed: {', '.join(VTK_ORDER)}")
-    kind, order = VTK_ORDER[element]
-    return [meshio.CellBlock(kind, ds["connectivity"].values[:, order].astype(np.int64))]
+def _xyz(X: np.ndarray) -> np.ndarray:
+    """(n, d) → (n, 3), z = 0 in 2D: the points and vectors VTK wants."""
+    return np.pad(X, ((0, 0), (0, 3 - X.shape[1])))
 
 
-#: an element family from (dimension, nodes per element), for records that keep only the
-#: connectivity (the design record)
+#: an element family from (dimension, nodes per element): records keep the connectivity
 _FAMILY = {(2, 3): "tri3", (2, 4): "quad4", (2, 9): "quad9", (3, 8): "hex8", (3, 27): "hex27"}
+
+
+def _cells(conn: np.ndarray, dim: int) -> list:
+    """The elements as one meshio block of their VTK cell type, nodes in VTK's order."""
+    import meshio
+    family = _FAMILY.get((dim, conn.shape[1]))
+    if family is None:
+        raise UserError(f"cannot export {conn.shape[1]}-node elements in {dim}D; allowed: "
+                        + ", ".join(VTK_ORDER))
+    kind, order = VTK_ORDER[family]
+    return [meshio.CellBlock(kind, np.asarray(conn, np.int64)[:, order])]
 
 
 def _pvd(path: Path, rows: list[tuple[float, str]]) -> Path:
@@ -201,24 +206,18 @@ def _evaluations(ds, out_dir: Path, stem: str, constants: dict | None = None) ->
     conn = ds["connectivity"].values.astype(np.int64)
     conn = conn[(conn >= 0).all(axis=1)]          # a study pads smaller meshes with −1
     used = np.unique(conn)
-    dim = ds["as_printed_position"].shape[-1]
-    family = _FAMILY.get((dim, conn.shape[1]))
-    if family is None:
-        raise UserError(f"cannot export {conn.shape[1]}-node elements in {dim}D")
-    kind, order = VTK_ORDER[family]
+    cells = _cells(conn, ds["as_printed_position"].shape[-1])
     nodes = used.max() + 1                        # (and its unused, padded nodes)
-    cells = [meshio.CellBlock(kind, conn[:, order])]
     names = [str(v) for v in ds["variable"].values]
     rows, files = [], []
     for k, it in enumerate(ds["iteration"].values):
         X0 = ds["as_printed_position"].values[k][:nodes]
         X1 = ds["final_position"].values[k][:nodes]
-        pad = ((0, 0), (0, 3 - dim))
         values = (constants or {}) | dict(zip(names, ds["design_value"].values[k])) | {
             "metric": float(ds["metric"][k]), "objective": float(ds["objective"][k])}
         vtu = out_dir / f"{stem}_{int(it):04d}.vtu"
         meshio.write(str(vtu), meshio.Mesh(
-            np.pad(X0, pad), cells, point_data={"displacement": np.pad(X1 - X0, pad)},
+            _xyz(X0), cells, point_data={"displacement": _xyz(X1 - X0)},
             cell_data={n: [np.full(len(conn), v)] for n, v in values.items()}))
         files.append(vtu)
         rows.append((float(it), vtu.name))
@@ -239,9 +238,8 @@ def export(ds, model, out_dir: str | Path, stem: str, fmt: str = "xdmf") -> list
                         field="--format")
     out_dir = Path(out_dir)
     out_dir.mkdir(parents=True, exist_ok=True)
-    points = np.pad(ds["reference_position"].values,
-                    ((0, 0), (0, 3 - ds["reference_position"].shape[1])))
-    cells = _cells(ds)
+    X = ds["reference_position"].values
+    points, cells = _xyz(X), _cells(ds["connectivity"].values, X.shape[1])
     fields = frame_fields(ds, model)
     stem = f"{stem}_fields"          # never the result's own name (a .h5 beside it)
     if fmt == "xdmf":

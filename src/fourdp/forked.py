@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import multiprocessing as mp
 import os
+import pickle
 import signal
 from typing import Callable, Sequence
 
@@ -47,7 +48,8 @@ def forked_map(job: Callable, items: Sequence, workers: int | None = None) -> li
             returned = pool.map(_run, range(len(items)), chunksize=1)
     finally:
         _JOBS = None
-    return [value if ok else job(item) for (ok, value), item in zip(returned, items)]
+    return [pickle.loads(blob) if blob is not None else job(item)
+            for blob, item in zip(returned, items)]
 
 
 def _ignore_interrupt() -> None:
@@ -55,12 +57,11 @@ def _ignore_interrupt() -> None:
     signal.signal(signal.SIGINT, signal.SIG_IGN)
 
 
-def _run(index: int) -> tuple[bool, object]:
+def _run(index: int) -> bytes | None:
+    """A job's result pickled here, once (None: it raised or cannot be pickled, and is
+    redone at home)."""
     job, items = _JOBS
     try:
-        value = job(items[index])
-        import pickle
-        pickle.dumps(value)                 # what cannot travel back is redone at home
-        return True, value
+        return pickle.dumps(job(items[index]))
     except Exception:
-        return False, None
+        return None

@@ -125,16 +125,6 @@ def _dataset(data: dict, times: np.ndarray, dim: int, attrs: dict,
     return xr.Dataset(variables, coords=coords, attrs=attrs)
 
 
-def is_result_file(path: str | Path) -> bool:
-    """Whether ``path`` is a result file of :meth:`Result.write` (a simulation, not a
-    design or study record); False for a missing or non-HDF5 file."""
-    try:
-        with h5py.File(path, "r") as f:
-            return "position" in f and "reference_position" in f and "time" in f
-    except OSError:
-        return False
-
-
 def open_result(path: str | Path) -> xr.Dataset:
     """Read a result file written by :meth:`Result.write` into an xarray Dataset."""
     path = Path(path)

@@ -6,7 +6,7 @@
     studyctl contours diagnose --write-calibration runs/pnipam_pdms.json calibrated.toml
 
 Errors are the command line's: one line, exit 2 (input) or 3 (solver), a traceback only
-with ``studyctl --debug``. ``studyctl contours study`` and ``python -m
+with ``studyctl --debug``. ``python -m fourdp.contours.study`` and ``python -m
 fourdp.diagnose.contour`` are aliases of these two commands.
 """
 

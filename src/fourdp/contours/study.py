@@ -867,7 +867,6 @@ def _json_default(o):
     raise TypeError(type(o))
 
 
-
 if __name__ == "__main__":          # the old entry point, an alias of the command
     from fourdp.cli import alias
     sys.exit(alias(["contours", "study"], "python -m fourdp.contours.study"))

@@ -6,7 +6,8 @@ from pathlib import Path
 
 from ..errors import UserError
 from ..study.journal import RunJournal
-from ..study.record import is_study_record, load
+from ..records import record_kind
+from ..study.record import load
 from ..study.status import study_status
 
 JOURNAL = ".journal"
@@ -17,7 +18,7 @@ def study_paths(runs: Path) -> dict[str, Path]:
     record, or the journal of a run in progress whose record is not written yet."""
     found = {}
     for p in sorted(runs.glob("*.h5")):
-        if is_study_record(p):
+        if record_kind(p) == "study":
             found[p.stem] = p
     for j in sorted(runs.glob(f"*.h5{JOURNAL}")):
         record = j.with_name(j.name[: -len(JOURNAL)])
@@ -45,8 +46,8 @@ def detail(runs: Path, name: str) -> dict:
         raise UserError(f"no study {name!r} in {runs}; there are: "
                         + (", ".join(paths) or "none"))
     path = paths[name]
-    status = study_status(path)
-    record = load(path)
+    record = load(path)                       # read once: the status and the series
+    status = study_status(path, record)
     series = {c.key: [{"i": r["i"], "x": r["x"], "objective": r["objective"],
                        "metric": r["metric"], "wall_time": r["wall_time"]} for r in c.rows]
               for c in record.cases}

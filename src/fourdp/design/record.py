@@ -207,16 +207,6 @@ def quantity_coords(header: dict, n: int) -> dict:
             "quantity_unit": ("quantity", json.loads(header["metric_units"]))}
 
 
-def is_design_record(path: str | Path) -> bool:
-    """Whether ``path`` is a design record of ``studyctl design`` (False for a missing or
-    non-HDF5 file)."""
-    try:
-        with h5py.File(path, "r") as f:
-            return "design" in f
-    except OSError:
-        return False
-
-
 def open_design(path: str | Path) -> xr.Dataset:
     """Read a design record written by ``studyctl design``."""
     path = Path(path)

@@ -375,8 +375,9 @@ def _refit_parts(pair: Ranked, fits: list[Fit], singles: dict, ctx, sim, obs, si
 def _fit_all(jobs: list[tuple[Candidate, dict]], ctx, sim: Simulator, obs, sigma: float,
              skipped: dict) -> list[Fit]:
     """:func:`_try_fit` of every (candidate, options) job, spread over the simulator's
-    workers (:meth:`Simulator.spread`): the fits of one round do not depend on each other. The candidate and the best model stay
-    here (a one-file plugin's classes do not pickle) and are put back."""
+    workers (:meth:`Simulator.spread`): the fits of one round do not depend on each other.
+    The candidate and the best model stay here (a one-file plugin's classes do not
+    pickle) and are put back."""
     def one(job, in_child: bool):
         cand, options = job
         why: dict = {}

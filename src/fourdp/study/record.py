@@ -329,16 +329,6 @@ def _now() -> str:
 
 # -- as xarray ----------------------------------------------------------------------------
 
-def is_study_record(path: str | Path) -> bool:
-    """Whether ``path`` is a study record of ``studyctl run`` (False for a missing or
-    non-HDF5 file)."""
-    try:
-        with h5py.File(path, "r") as f:
-            return f.attrs.get("format") == FORMAT
-    except OSError:
-        return False
-
-
 def open_study(path: str | Path) -> xr.Dataset:
     """A study record as one Dataset: dims = the sweep axes (+ iteration, variable, node,
     axis), the sweep values as coordinates, units and long names in attrs — so

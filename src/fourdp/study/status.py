@@ -16,8 +16,10 @@ from .record import load
 from .stages import chain_results
 
 
-def study_status(path: str | Path) -> dict:
-    record = load(path)
+def study_status(path: str | Path, record=None) -> dict:
+    """The status of the study recorded at ``path`` (``record``: its freshest record,
+    :func:`~fourdp.study.record.load`, when the caller has it already)."""
+    record = load(path) if record is None else record
     cases = []
     for c in record.cases:
         final = c.final or {}
