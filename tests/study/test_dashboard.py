@@ -117,13 +117,12 @@ def test_a_browser_watches_a_running_study_to_its_end(tmp_path):
             run = subprocess.Popen([str(STUDYCTL), "run", study.name], cwd=tmp_path,
                                    stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
             browser.get(f"{base}/study/small")
-            seen, points, results = set(), {}, ""
+            seen, totals, results = set(), [], ""
             deadline = time.monotonic() + 90
             while time.monotonic() < deadline:
                 statuses, plots, results = browser.execute_script(_STATE)
                 seen.update(statuses)
-                for key, n in plots:
-                    points.setdefault(key, set()).add(n)
+                totals.append(sum(n for _, n in plots))  # points on the page's plots
                 if run.poll() is not None and len(statuses) == 12 and \
                         all(s in ("done", "failed") for s in statuses) and \
                         "Small table" in results:
@@ -132,7 +131,9 @@ def test_a_browser_watches_a_running_study_to_its_end(tmp_path):
             assert run.wait(timeout=60) in (0, 4)              # 4: a target out of reach
             assert len(statuses) == 12 and all(s in ("done", "failed") for s in statuses)
             assert "running" in seen                           # watched while it ran
-            assert any(len(v) > 1 for v in points.values())    # a plot gained points
+            # the plots gained points while it ran, refresh after refresh (one case's seven
+            # evaluations may all fall between two refreshes on a busy machine)
+            assert len(set(totals)) >= 3 and totals == sorted(totals)
             assert "Small table" in results                    # the results, once complete
             browser.save_screenshot(str(tmp_path / "dashboard.png"))
             assert (tmp_path / "dashboard.png").stat().st_size > 10_000
