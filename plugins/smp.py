@@ -60,7 +60,7 @@ from __future__ import annotations
 import numpy as np
 
 import fourdp
-from fourdp.programmes import TemperatureProgramme as Programme
+from fourdp.stimuli.programmes import TemperatureProgramme as Programme
 from fourdp.errors import UserError
 
 

@@ -47,7 +47,7 @@ from __future__ import annotations
 import numpy as np
 
 import fourdp
-from fourdp.programmes import TemperatureProgramme
+from fourdp.stimuli.programmes import TemperatureProgramme
 from fourdp.errors import UserError
 
 

@@ -11,7 +11,7 @@ import pytest
 
 from fourdp.config import Table, load_toml
 from fourdp.errors import UserError
-from fourdp.materials import Material
+from fourdp.stimuli.materials import Material
 
 
 def write(tmp_path, text, name="model.toml"):

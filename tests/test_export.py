@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 import fourdp
-from fourdp.export import VTK_ORDER
+from fourdp.records.export import VTK_ORDER
 
 ROOT = Path(__file__).resolve().parents[1]
 STUDYCTL = Path(sys.executable).with_name("studyctl")
@@ -85,7 +85,7 @@ def test_xdmf_holds_the_results_displacements_and_the_free_strain_law(tmp_path):
 @pytest.mark.parametrize("dim, element", [(2, "quad9"), (2, "quad4"), (3, "hex8"),
                                           (3, "hex27")])
 def test_free_swelling_at_rest_has_the_free_strain_and_no_stress(tmp_path, dim, element):
-    from fourdp.export import frame_fields
+    from fourdp.records.export import frame_fields
     path, model = _free_swelling(tmp_path, dim, element)
     ds = fourdp.open_result(path)
     t, point, cell = frame_fields(ds, model)[-1]
@@ -211,7 +211,7 @@ def test_the_3d_gripper_exports_every_field_on_triquadratic_hexahedra(tmp_path):
     """studies/gripper3d_model.toml (hex27) on a coarse 13 × 11 × 5 grid: the XDMF series
     holds every field for every output time, the displacements to round-off."""
     from fourdp.design import paths
-    from fourdp.export import export
+    from fourdp.records.export import export
     from fourdp.modelfile import build_model, read_model_data
     source = ROOT / "studies" / "gripper3d_model.toml"
     spec = build_model(paths.with_values(read_model_data(source), {"mesh.nodes": [13, 11, 5]},

@@ -18,7 +18,7 @@ from click.testing import CliRunner
 
 import fourdp
 from fourdp.cli import studyctl
-from fourdp.fitstrain import choose, fit, read_strain_csv, swelling
+from fourdp.calibration.fitstrain import choose, fit, read_strain_csv, swelling
 from fourdp.modelfile import load_model
 
 STUDIES = Path(__file__).resolve().parents[1] / "studies"

@@ -6,7 +6,7 @@ return a scalar, the wrong length, a NaN at some time, or raise, as ``BAD_MODE``
 run through ``studyctl``. Every one must exit 2 with one ``error:`` line naming the
 plugin's file, the plugin, the method and the time (or frame), print nothing on stdout,
 show no traceback (``--debug`` does) and leave the directory as it was. Candidates are
-checked by :mod:`fourdp.plugin_checks` directly (their call sites are in
+checked by :mod:`fourdp.plugins.checks` directly (their call sites are in
 ``fourdp.diagnose``).
 """
 
@@ -21,10 +21,11 @@ import pytest
 from click.testing import CliRunner
 
 import fourdp
-from fourdp import plugin_checks
+from fourdp.diagnose import candidates
+from fourdp.plugins import checks as plugin_checks
 from fourdp.cli import studyctl
 from fourdp.errors import UserError
-from fourdp.plugin_checks import PluginError
+from fourdp.plugins.checks import PluginError
 
 ROOT = Path(__file__).resolve().parents[1]
 STUDIES = ROOT / "studies"
@@ -324,7 +325,7 @@ def test_a_default_rate_of_a_bad_strain_names_the_inherited_method():
     with pytest.raises(PluginError) as exc:
         plugin_checks.material_at(gel, 1.0)
     msg = str(exc.value)
-    assert "stimulus_strain_rate(t = 1 s) (inherited from fourdp.materials.Material)" in msg
+    assert "stimulus_strain_rate(t = 1 s) (inherited from fourdp.stimuli.materials.Material)" in msg
     assert msg.startswith(__file__)
 
 
@@ -392,28 +393,28 @@ def test_candidate_parameters_and_apply_are_checked():
             return self._out(data)
 
     good = [Parameter("g", "mm/s²", 0.0, 2.0, 1.0)]
-    assert plugin_checks.candidate_parameters(Cand(good, dict), None) == good
+    assert candidates.candidate_parameters(Cand(good, dict), None) == good
     for params, match in (([], "non-empty list"), ("g", "non-empty list"),
                           ([good[0], good[0]], "name 'g' twice"),
                           ([Parameter("g", "", 0.0, 2.0, 3.0)], "lower <= start <= upper"),
                           ([Parameter("g", "", 0.0, np.inf, 1.0)], "finite")):
         with pytest.raises(PluginError, match=match) as exc:
-            plugin_checks.candidate_parameters(Cand(params, dict), None)
+            candidates.candidate_parameters(Cand(params, dict), None)
         assert "candidate 'odd' (class Cand): parameters(ctx)" in str(exc.value)
         assert str(exc.value).startswith(__file__)
     data = {"geometry": {}, "mesh": {}, "materials": {}}
-    assert plugin_checks.candidate_apply(Cand(good, lambda d: d), data, {"g": 1.0}, None) is data
+    assert candidates.candidate_apply(Cand(good, lambda d: d), data, {"g": 1.0}, None) is data
     with pytest.raises(PluginError, match=r"apply\(data, \{g = 1\}, ctx\) returned None; it "
                        r"must return the model's tables"):
-        plugin_checks.candidate_apply(Cand(good, lambda d: None), data, {"g": 1.0}, None)
+        candidates.candidate_apply(Cand(good, lambda d: None), data, {"g": 1.0}, None)
     with pytest.raises(PluginError, match="without mesh"):
-        plugin_checks.candidate_apply(Cand(good, lambda d: {"geometry": {}, "materials": {}}),
+        candidates.candidate_apply(Cand(good, lambda d: {"geometry": {}, "materials": {}}),
                                       data, {"g": 1.0}, None)
 
     def boom(d):
         raise RuntimeError("no such table")
     with pytest.raises(PluginError, match="apply.*raised RuntimeError: no such table"):
-        plugin_checks.candidate_apply(Cand(good, boom), data, {"g": 1.0}, None)
+        candidates.candidate_apply(Cand(good, boom), data, {"g": 1.0}, None)
 
 
 def test_a_plugin_file_loaded_from_a_path_is_named(tmp_path):
@@ -517,7 +518,7 @@ def test_a_plugin_file_that_registers_no_hook_is_a_warning_naming_it(myplugins, 
     cork = myplugins / "cork.py"
     cork.write_text(FORGOTTEN, encoding="utf-8")
     line = (f"warning: plugin file {cork.resolve()} registers no hook: no function in it is "
-            "decorated @fourdp.hookimpl and named after a hook of fourdp.hookspecs (e.g. "
+            "decorated @fourdp.hookimpl and named after a hook of fourdp.plugins.hookspecs (e.g. "
             "fourdp_register_materials); it adds nothing")
     with caplog.at_level("WARNING", logger="fourdp.plugins"):
         plugins = fourdp.plugin_manager([myplugins])

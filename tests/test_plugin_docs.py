@@ -23,7 +23,7 @@ import numpy as np
 import pytest
 from click.testing import CliRunner
 
-from fourdp import hookspecs
+from fourdp.plugins import hookspecs
 from fourdp.cli import studyctl
 from fourdp.errors import UserError
 from fourdp.modelfile import load_model

@@ -15,7 +15,7 @@ from click.testing import CliRunner
 import fourdp
 from fourdp.cli import studyctl
 from fourdp.errors import UserError
-from fourdp.results import element_set, node_set
+from fourdp.fe.results import element_set, node_set
 
 ROOT = Path(__file__).resolve().parents[1]
 DOC = ROOT / "docs" / "results.md"

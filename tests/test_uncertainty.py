@@ -1,4 +1,4 @@
-"""Calibration uncertainty propagated to the designed gripper finger (fourdp.uncertainty).
+"""Calibration uncertainty propagated to the designed gripper finger (fourdp.calibration.uncertainty).
 
 References: exact identities (no scatter → no spread; the linearisation reproduces each
 Monte Carlo sample to first order; the shape of a load-free quasi-static eigenstrain
@@ -21,8 +21,8 @@ import pytest
 import fourdp
 from fourdp.design import paths
 from fourdp.design.designfile import load_design
-from fourdp.uncertainty import (Input, UncertaintyResult, UncertaintySpec, format_report,
-                                load_uncertainty, propagate)
+from fourdp.calibration.uncertainty import (Input, UncertaintyResult, UncertaintySpec,
+                                            format_report, load_uncertainty, propagate)
 
 STUDIES = Path(__file__).resolve().parents[1] / "studies"
 E_PATHS = tuple(f"materials.eap_{k}.E" for k in range(1, 6))
@@ -125,7 +125,7 @@ def test_study_file_reads_and_bad_files_are_one_line_exit_2(tmp_path, plugins):
         '"materials.eap_5.E"', '"materials.eap_6.E"')
     bad = tmp_path / "u.toml"
     bad.write_text(text.replace('"gripper_', f'"{STUDIES.as_posix()}/gripper_'))
-    proc = subprocess.run([sys.executable, "-m", "fourdp.uncertainty", str(bad)],
+    proc = subprocess.run([sys.executable, "-m", "fourdp", "uncertainty", str(bad)],
                           capture_output=True, text=True)
     assert proc.returncode == 2
     lines = proc.stderr.strip().splitlines()

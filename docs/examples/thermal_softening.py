@@ -1,7 +1,7 @@
 """A thermally softening, thermally expanding gel: ``moduli(t)`` and the shared programme.
 
 A temperature-driven material gets its temperature history from the core's one
-temperature programme, :class:`fourdp.programmes.TemperatureProgramme` (the SMP and the
+temperature programme, :class:`fourdp.stimuli.programmes.TemperatureProgramme` (the SMP and the
 thermo-responsive hydrogel use it too): points (t s, T K), linear in between and held
 outside; ``from_rows(table)`` reads ``programme = [[t, T], ...]`` with one-line errors,
 ``from_ramps(T_start, ramps)`` and ``ramp(T_start, T_end, duration)`` build others, and
@@ -27,7 +27,7 @@ import math
 import numpy as np
 
 import fourdp
-from fourdp.programmes import TemperatureProgramme
+from fourdp.stimuli.programmes import TemperatureProgramme
 
 
 class ThermalSoftening(fourdp.Material):

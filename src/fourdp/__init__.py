@@ -19,20 +19,31 @@ tested doctest): a 20 mm strip of hydrogel (top) on TPU (bottom) whose gel swell
 
 __version__ = "0.1.0"
 
-from .lazy import lazy_exports  # noqa: E402
+from .lazy import alias_moved_modules, lazy_exports  # noqa: E402
 
 #: the public names and the module each lives in: imported on first use (PEP 562), so that
 #: ``studyctl --help`` or a worker process pays only for what it touches
 _PUBLIC = {
     "SolverError": "errors", "UserError": "errors", "History": "fe.constraints",
     "Mesh": "fe.mesh", "strip_mesh": "fe.mesh", "Model": "fe.model",
-    "SolverOptions": "fe.model", "Term": "fe.terms", "hookimpl": "hookspecs",
-    "Material": "materials", "Metric": "metric", "ModelSpec": "modelfile",
+    "SolverOptions": "fe.model", "Term": "fe.terms", "hookimpl": "plugins.hookspecs",
+    "Material": "stimuli.materials", "Metric": "design.metric", "ModelSpec": "modelfile",
     "build_model": "modelfile", "load_model": "modelfile", "read_model_data": "modelfile",
-    "plugin_manager": "plugins", "Result": "results", "open_result": "results",
+    "plugin_manager": "plugins", "Result": "fe.results", "open_result": "fe.results",
     "open_study": "study.record",
 }
 
 __getattr__, __dir__ = lazy_exports(__name__, _PUBLIC)
+
+#: modules that moved when the package was grouped into layers (issue 16): old path → new
+MOVED = {f"fourdp.{old}": f"fourdp.{new}" for old, new in {
+    "hookspecs": "plugins.hookspecs", "plugin_checks": "plugins.checks",
+    "materials": "stimuli.materials", "programmes": "stimuli.programmes",
+    "results": "fe.results", "memory": "fe.memory", "metric": "design.metric",
+    "fitstrain": "calibration.fitstrain", "uncertainty": "calibration.uncertainty",
+    "export": "records.export", "uncertainty_command": "cli.calibration",
+    "diagnose.command": "cli.diagnose", "contours.command": "cli.contours",
+}.items()}
+alias_moved_modules(MOVED)
 
 __all__ = [*_PUBLIC, "__version__"]

@@ -7,6 +7,11 @@ keeps its traceback.
 
 from __future__ import annotations
 
+#: ``studyctl``'s exit codes, one table for the command line and the study runner: a user's
+#: mistake, a solver failure, a design target out of reach, a study case failed, interrupted
+EXIT_OK, EXIT_USER, EXIT_SOLVER, EXIT_OUT_OF_REACH, EXIT_CASES_FAILED, EXIT_INTERRUPTED = \
+    0, 2, 3, 4, 5, 130
+
 
 class UserError(Exception):
     """A mistake in the user's input: names the file, the field and what is allowed."""

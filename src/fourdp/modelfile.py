@@ -17,7 +17,7 @@ so an error in an included file names that file.
     [mesh]       nodes = [nx, ny], element = "quad9" | "quad4" | "tri3";
                  3D: nodes = [nx, ny, nz], element = "hex27" | "hex8", [model] width = z extent;
                  a mesh whose simulation would not fit in memory is refused before it is
-                 built (:mod:`fourdp.memory`; FOURDP_MAX_MEMORY_GB overrides the limit)
+                 built (:mod:`fourdp.fe.memory`; FOURDP_MAX_MEMORY_GB overrides the limit)
     [materials.NAME]  model = a registered material kind, then that kind's fields
     [[subregions]]    material = NAME, elements = set name | { box = ... } | { fraction = ... }
                       (elements by centroid; after the layers, later entries win)
@@ -47,7 +47,7 @@ from .fe.bodies import mirrored_pair
 from .fe.constraints import History, axis_index
 from .fe.mesh import Base, Mesh, strip_mesh
 from .fe.model import Model, SolverOptions
-from .memory import too_big
+from .fe.memory import too_big
 from .plugins import Plugins, plugin_manager, plugin_paths_of
 
 ELEMENTS = ("quad9", "quad4", "tri3", "hex27", "hex8")

@@ -1,6 +1,7 @@
 """The contour workflows on the one command line: ``studyctl contours study|diagnose`` print
-what their results hold, fail with one line and exit 2 on a user's mistake, and the old
-``python -m`` entry points are aliases that print the same, byte for byte."""
+what their results hold, fail with one line and exit 2 on a user's mistake, and ``python
+-m fourdp`` (the same command line without the console script) prints the same, byte for
+byte."""
 
 from __future__ import annotations
 
@@ -12,13 +13,12 @@ from pathlib import Path
 import pytest
 
 STUDYCTL = Path(sys.executable).with_name("studyctl")
-ALIASES = {"study": "fourdp.contours.study", "diagnose": "fourdp.diagnose.contour"}
 
 
 def _both(command: str, args: list[str], cwd: Path):
     new = subprocess.run([str(STUDYCTL), "contours", command, *args], cwd=cwd,
                          capture_output=True, text=True)
-    old = subprocess.run([sys.executable, "-m", ALIASES[command], *args], cwd=cwd,
+    old = subprocess.run([sys.executable, "-m", "fourdp", "contours", command, *args], cwd=cwd,
                          capture_output=True, text=True)
     return new, old
 

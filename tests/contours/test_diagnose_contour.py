@@ -14,7 +14,7 @@ from click.testing import CliRunner
 import fourdp
 from fourdp.contours import geometry, strip_line
 from fourdp.diagnose import ModelContext
-from fourdp.diagnose.command import diagnose_command
+from fourdp.cli.diagnose import diagnose_command
 from fourdp.diagnose.contour import (_end_gaps, is_contour_file, load_contour_study,
                                      run_contour_study, self_crossings)
 from fourdp.modelfile import build_model, read_model_data

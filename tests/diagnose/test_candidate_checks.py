@@ -11,7 +11,7 @@ import pytest
 import fourdp
 from fourdp.diagnose import diagnose, strip_markers, synthesize
 from fourdp.modelfile import read_model_data
-from fourdp.plugin_checks import PluginError
+from fourdp.plugins.checks import PluginError
 
 from .cases import MODEL
 

@@ -7,7 +7,7 @@ candidates).
 
 The truths are the benchmark's quick ones (the 11 × 5 nominal refined 3×: 31 × 13 × 3
 hex27 nodes, 13 frames over the hour's transient, the drawn noise); the candidates are
-fitted with :func:`fourdp.diagnose.candidates.fit` on the same strip meshed 31 × 9 in
+fitted with :func:`fourdp.diagnose.fitting.fit` on the same strip meshed 31 × 9 in
 quad9 — fine enough that its own discretisation error stays below the noise (the 11 × 5
 mesh's is several σ, larger than some effects). Tolerances: 10% of the truth; the
 buoyancy of a fluid 5% as dense as the gel is stated as the net weight it leaves."""
@@ -23,7 +23,7 @@ import pytest
 
 import fourdp
 from fourdp.diagnose import ModelContext, Simulator
-from fourdp.diagnose.candidates import fit
+from fourdp.diagnose.fitting import fit
 from fourdp.diagnose.diagnosis import active_materials
 from fourdp.diagnose.residuals import Observations, rms
 from fourdp.modelfile import build_model, read_model_data

@@ -8,7 +8,7 @@ import json
 import pytest
 from click.testing import CliRunner
 
-from fourdp.diagnose.command import diagnose_command
+from fourdp.cli.diagnose import diagnose_command
 from fourdp.errors import UserError
 
 from .cases import MODEL, RECORDINGS

@@ -16,7 +16,7 @@ import pytest
 
 import fourdp
 from fourdp.diagnose import ModelContext, Simulator, strip_markers, synthesize
-from fourdp.diagnose.candidates import fit, nominal_fit
+from fourdp.diagnose.fitting import fit, nominal_fit
 from fourdp.diagnose.diagnosis import active_materials
 from fourdp.diagnose.ranking import discretisation_check, mesh_check, refined
 from fourdp.diagnose.residuals import Observations, estimate_noise, residual_field, rms

@@ -11,7 +11,8 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from fourdp.diagnose.candidates import Candidate, Parameter, fit
+from fourdp.diagnose.candidates import Candidate, Parameter
+from fourdp.diagnose.fitting import fit
 from fourdp.diagnose.residuals import Observations
 
 TIMES = np.linspace(0.0, 30.0, 30)

@@ -44,7 +44,6 @@ from __future__ import annotations
 
 import json
 import math
-import sys
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -865,8 +864,3 @@ def _json_default(o):
     if isinstance(o, Path):
         return str(o)
     raise TypeError(type(o))
-
-
-if __name__ == "__main__":          # the old entry point, an alias of the command
-    from fourdp.cli import alias
-    sys.exit(alias(["contours", "study"], "python -m fourdp.contours.study"))

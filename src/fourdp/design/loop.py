@@ -23,7 +23,7 @@ import numpy as np
 
 from ..atomic import replacing
 from ..errors import SolverError, UserError
-from ..plugin_checks import metric_call, metric_value
+from ..plugins.checks import metric_call, metric_value
 from ..plugins import Plugins, plugin_manager
 from . import record
 from .check import check_design, model_at

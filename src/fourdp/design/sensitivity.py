@@ -46,8 +46,8 @@ import numpy as np
 
 from ..errors import UserError
 from ..fe.integrators import Step, bdf_coefficients, interpolate_outputs
-from ..plugin_checks import metric_call, metric_value
-from ..results import Result
+from ..plugins.checks import metric_call, metric_value
+from ..fe.results import Result
 
 #: relative step of the central differences of the residual (and of the mesh mapping):
 #: truncation error ~ h², round-off ~ 1e-16 / h, both far below 1e-8 relative here

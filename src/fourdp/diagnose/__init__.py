@@ -12,12 +12,13 @@ data can tell the explanations apart.
 
 Modules: :mod:`.recording` (read/write recordings), :mod:`.markers` (markers as material
 points), :mod:`.residuals` (simulate at the frames, noise, location), :mod:`.candidates`
-(the plugin base class and the fit), :mod:`.ranking` (information criteria, held-out
+(the plugin base class and the checks of what it returns), :mod:`.fitting` (a candidate
+fitted with the FE in the loop), :mod:`.ranking` (information criteria, held-out
 check, combinations, discretisation), :mod:`.diagnosis` (the workflow), :mod:`.report`
 (Markdown and PNG), :mod:`.synthetic` (recordings from a model, and the concealed-effect
 cases the tests and ``bench/diagnose.py`` share), :mod:`.contour` (diagnosis on traced
-contours: one photo, no marker identity), :mod:`.command` (the ``diagnose`` click command,
-``diagnose_command``). Candidate physics are plugins
+contours: one photo, no marker identity). The ``studyctl diagnose`` command is
+:mod:`fourdp.cli.diagnose`. Candidate physics are plugins
 (``fourdp_register_candidates``; the built-ins are in ``plugins/candidates.py``).
 """
 
@@ -26,8 +27,8 @@ from ..lazy import lazy_exports
 #: the public names and their modules, imported on first use (``studyctl --help`` loads the
 #: ``diagnose`` command without the FE core; a report without matplotlib until written)
 _PUBLIC = {
-    **dict.fromkeys(("Candidate", "Combination", "Fit", "ModelContext", "Parameter", "fit"),
-                    "candidates"),
+    **dict.fromkeys(("Candidate", "Combination", "ModelContext", "Parameter"), "candidates"),
+    **dict.fromkeys(("Fit", "fit"), "fitting"),
     **dict.fromkeys(("Diagnosis", "Verdict", "diagnose"), "diagnosis"),
     **dict.fromkeys(("MarkerMap", "map_markers"), "markers"),
     **dict.fromkeys(("Recording", "read_recording"), "recording"),

@@ -43,7 +43,6 @@ from __future__ import annotations
 import copy
 import json
 import math
-import sys
 import time as _time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -57,7 +56,8 @@ from ..errors import SolverError, UserError
 from ..modelfile import build_model
 from ..plugins import plugin_manager
 from ..viz.figures import pyplot, save_figure
-from .candidates import Fit, ModelContext, fit, nominal_fit
+from .candidates import ModelContext
+from .fitting import Fit, fit, nominal_fit
 from .ranking import DISTINGUISH, EVIDENCE, BeforeAfter, Ranked, heldout_check, \
     heldout_split, judge, \
     nested, rank
@@ -893,8 +893,3 @@ def write_calibration(json_path: str | Path, toml_path: str | Path) -> Path:
     path.parent.mkdir(parents=True, exist_ok=True)
     path.write_text("\n".join(lines) + "\n", encoding="utf-8")
     return path
-
-
-if __name__ == "__main__":          # the old entry point, an alias of the command
-    from fourdp.cli import alias
-    sys.exit(alias(["contours", "diagnose"], "python -m fourdp.diagnose.contour"))

@@ -24,10 +24,11 @@ import numpy as np
 
 from ..errors import SolverError, UserError
 from ..forked import default_workers
-from ..plugin_checks import PluginError, candidate_parameters, material_at
+from ..plugins.checks import PluginError, material_at
 from ..modelfile import build_model, read_model_data
 from ..plugins import Plugins, plugin_manager
-from .candidates import Candidate, Combination, Fit, ModelContext, fit, nominal_fit
+from .candidates import Candidate, Combination, ModelContext, candidate_parameters
+from .fitting import Fit, fit, nominal_fit
 from .markers import map_markers
 from .ranking import CONVERGED, DISTINGUISH, EVIDENCE, BeforeAfter, DiscretisationCheck, \
     Ranked, combinations, discretisation_check, heldout_check, heldout_split, judge, mesh_check, \

@@ -29,7 +29,8 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from ..modelfile import build_model
-from .candidates import Candidate, Combination, Fit, ModelContext, fit
+from .candidates import Candidate, Combination, ModelContext
+from .fitting import Fit, fit
 from .recording import Recording
 from .residuals import ALPHA, NoiseEstimate, Observations, Simulator, lack_of_fit, \
     mesh_key, residual_field, rms

@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from ..modelfile import build_model
-from ..plugin_checks import candidate_apply
+from .candidates import candidate_apply
 from .markers import map_markers
 from .recording import Recording
 from .residuals import simulation_times

@@ -33,9 +33,9 @@ import numpy as np
 import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
-from .. import plugin_checks
+from ..plugins import checks as plugin_checks
 from ..errors import SolverError, UserError
-from ..results import Result
+from .results import Result
 from . import kernels, linsolve
 from .assembly import Pattern
 

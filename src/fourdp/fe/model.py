@@ -20,9 +20,9 @@ from dataclasses import dataclass, field
 import numpy as np
 import scipy.sparse as sp
 
-from .. import plugin_checks
+from ..plugins import checks as plugin_checks
 from ..errors import UserError
-from ..materials import Material
+from ..stimuli.materials import Material
 from .assembly import assemble_matrix, element_dofs
 from .constitutive import kelvin_voigt_stress
 from .constraints import Constraints, History

@@ -19,6 +19,8 @@ class Term:
     """Base class: ``setup`` once per model, then ``evaluate`` at every Newton iterate."""
 
     kind: ClassVar[str] = ""
+    #: what the plugin is, in the one-line errors of :mod:`fourdp.plugins.checks`
+    plugin_role: ClassVar[str] = "term"
     #: True when the term holds the part in place (a support), so a free part needs no
     #: automatic isostatic support
     supports: ClassVar[bool] = False

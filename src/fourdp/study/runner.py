@@ -37,12 +37,12 @@ from ..errors import UserError
 from . import record as rec
 from .executors import WorkerLost, make_executor
 from .journal import RunJournal
+from ..errors import EXIT_CASES_FAILED, EXIT_INTERRUPTED, EXIT_OK, EXIT_OUT_OF_REACH
 from .progress import Reporter
 from .record import FINAL, StudyRecord
 from .stages import chain_results, run_stages
 from .studyfile import StudySpec, changed_files
 
-EXIT_OK, EXIT_OUT_OF_REACH, EXIT_CASES_FAILED, EXIT_INTERRUPTED = 0, 4, 5, 130
 
 
 @dataclass

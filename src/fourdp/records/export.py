@@ -27,7 +27,7 @@ from pathlib import Path
 
 import numpy as np
 
-from .errors import UserError
+from ..errors import UserError
 
 #: fourdp element → (meshio cell type, the element's local nodes in VTK's order). fourdp
 #: numbers an element's nodes as a tensor product (ξ fastest, then η, then ζ); VTK lists
@@ -52,7 +52,7 @@ FORMATS = ("xdmf", "vtu")
 def model_of(ds, plugins, result_file: str | Path, model_file: str | Path | None = None):
     """The model a result (read from ``result_file``) was run with: ``model_file``, or the
     one the result names."""
-    from .modelfile import load_model
+    from ..modelfile import load_model
     named = model_file or ds.attrs.get("model_file", "")
     # as given, else where it was given from: the result's folder or the one above it
     # (runs/ beside studies/)

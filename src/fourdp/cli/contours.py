@@ -6,8 +6,7 @@
     studyctl contours diagnose --write-calibration runs/pnipam_pdms.json calibrated.toml
 
 Errors are the command line's: one line, exit 2 (input) or 3 (solver), a traceback only
-with ``studyctl --debug``. ``python -m fourdp.contours.study`` and ``python -m
-fourdp.diagnose.contour`` are aliases of these two commands.
+with ``studyctl --debug``.
 """
 
 from __future__ import annotations
@@ -37,8 +36,8 @@ def contours_command() -> None:
 def study_command(files: tuple[str, ...], summary: bool, max_nfev: int | None,
                   nodes: str | None, as_json: bool) -> None:
     """Calibrate on the study's train contours, predict its test contours."""
-    from .study import (live_line, load_study, outcome_json, run_study, shapes_figure,
-                        summary_markdown, table_markdown, to_json)
+    from ..contours.study import (live_line, load_study, outcome_json, run_study,
+                                  shapes_figure, summary_markdown, table_markdown, to_json)
     if summary:
         if not files:
             raise UserError("give the study results to summarise (JSON files)",
@@ -84,8 +83,7 @@ def study_command(files: tuple[str, ...], summary: bool, max_nfev: int | None,
 def diagnose_command(diagnose_file: str | None, states: str | None,
                      write_calibration: tuple[str, str] | None, as_json: bool) -> None:
     """Diagnose traced states against their model: a report per state, a summary."""
-    from ..diagnose.contour import (load_contour_study, run_contour_study,
-                                    summary_markdown)
+    from ..diagnose.contour import load_contour_study, run_contour_study, summary_markdown
     from ..diagnose.contour import write_calibration as write_values
     if write_calibration:
         click.echo(write_values(*write_calibration))

@@ -16,8 +16,8 @@ from typing import TYPE_CHECKING
 import h5py
 import numpy as np
 
-from . import schema
-from .errors import UserError
+from .. import schema
+from ..errors import UserError
 
 if TYPE_CHECKING:
     import xarray as xr
@@ -78,7 +78,7 @@ class Result:
         return data, sets
 
     def _attrs(self) -> dict:
-        from . import __version__
+        from .. import __version__
         mesh = self.model.mesh
         return {
             "model": self.model.name,

@@ -21,6 +21,8 @@ class Metric:
     name: ClassVar[str] = ""
     unit: ClassVar[str] = ""
     description: ClassVar[str] = ""
+    #: what the plugin is, in the one-line errors of :mod:`fourdp.plugins.checks`
+    plugin_role: ClassVar[str] = "metric"
 
     #: the keys of the metric's options table (``[design.metric]``), passed to the
     #: constructor as keyword arguments; any other key is refused, one left out keeps the

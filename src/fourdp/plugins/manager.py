@@ -22,7 +22,7 @@ from typing import Iterable
 import pluggy
 
 from . import hookspecs
-from .errors import UserError
+from ..errors import UserError
 
 ENTRY_POINT_GROUP = "fourdp"
 log = logging.getLogger(__name__)
@@ -245,7 +245,7 @@ _WARNED: set[str] = set()
 def _no_hooks(path: Path) -> str:
     """Warn, once per process, that a plugin file registers nothing."""
     message = (f"warning: plugin file {path} registers no hook: no function in it is "
-               "decorated @fourdp.hookimpl and named after a hook of fourdp.hookspecs "
+               "decorated @fourdp.hookimpl and named after a hook of fourdp.plugins.hookspecs "
                "(e.g. fourdp_register_materials); it adds nothing")
     if str(path) not in _WARNED:
         _WARNED.add(str(path))

@@ -13,7 +13,7 @@ from typing import ClassVar
 
 import numpy as np
 
-from .config import Table
+from ..config import Table
 
 
 class Material:
@@ -26,6 +26,8 @@ class Material:
     """
 
     kind: ClassVar[str] = ""
+    #: what the plugin is, in the one-line errors of :mod:`fourdp.plugins.checks`
+    plugin_role: ClassVar[str] = "material"
 
     def __init__(self, name: str, E: float, nu: float, viscosity: float = 0.0,
                  density: float = 1e-9, orientation_deg: float = 0.0, delay: float = 0.0):

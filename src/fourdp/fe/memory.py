@@ -19,7 +19,7 @@ from __future__ import annotations
 import os
 from pathlib import Path
 
-from .errors import UserError
+from ..errors import UserError
 
 ENV = "FOURDP_MAX_MEMORY_GB"
 GB = 1e9

@@ -10,10 +10,13 @@ method and where it was called (the time, the frame)::
     numbers (u_x, u_y, u_z along the material's axes)
 
 One path for every hook kind: the call sites in the core ask :func:`material_at`,
-:func:`term_evaluate`, :func:`metric_call`, :func:`candidate_parameters` and
-:func:`candidate_apply`, which call the plugin, turn an exception that is not already a
-user or solver error into a :class:`PluginError` (the traceback stays attached for
-``--debug``), and check the value with :func:`_array`. The checks are cheap where the
+:func:`term_evaluate` and :func:`metric_call` (the diagnosis asks its candidates through
+:func:`fourdp.diagnose.candidates.candidate_parameters` and ``candidate_apply``, built on
+:func:`error`, :func:`raised` and :func:`show` here), which call the plugin, turn an
+exception that is not already a user or solver error into a :class:`PluginError` (the
+traceback stays attached for ``--debug``), and check the value with :func:`_array`.
+A plugin is named by its base class's ``plugin_role`` (material, metric, term,
+candidate), so this module knows no layer above it. The checks are cheap where the
 integrators call them: a material is checked once per material and step time (its
 eigenstrain and moduli, never per quadrature point), and only when that check fails is
 the material's own ``stimulus_strain`` / ``stimulus_strain_rate`` called again to name the
@@ -29,7 +32,7 @@ import sys
 
 import numpy as np
 
-from .errors import SolverError, UserError
+from ..errors import SolverError, UserError
 
 _isfinite = math.isfinite
 
@@ -61,23 +64,19 @@ def describe(obj) -> str:
     """'material 'gel' (model = "hydrogel", class Hydrogel)', 'metric 'chord_length'
     (class ChordLength)', 'term 'springs' (class NodalSprings)', 'candidate …'."""
     cls = type(obj)
-    from .materials import Material
-    from .metric import Metric
-    from .fe.terms import Term
-    if isinstance(obj, Material):
+    role = getattr(obj, "plugin_role", None)
+    if role == "material":
         return (f"material {getattr(obj, 'name', '?')!r} (model = "
                 f"\"{getattr(obj, 'kind', '') or '?'}\", class {cls.__name__})")
-    if isinstance(obj, Metric):
-        return f"metric {getattr(obj, 'name', '') or '?'!r} (class {cls.__name__})"
-    if isinstance(obj, Term):
+    if role == "term":
         return f"term {getattr(obj, 'kind', '') or '?'!r} (class {cls.__name__})"
-    name = getattr(obj, "name", "") or "?"
-    kind = "candidate" if hasattr(obj, "apply") and hasattr(obj, "parameters") else "plugin"
-    return f"{kind} {name!r} (class {cls.__name__})"
+    if role is None:        # a candidate need not subclass Candidate: it quacks like one
+        role = "candidate" if hasattr(obj, "apply") and hasattr(obj, "parameters") else "plugin"
+    return f"{role} {getattr(obj, 'name', '') or '?'!r} (class {cls.__name__})"
 
 
 def _inherited(obj, method: str) -> str:
-    """' (inherited from fourdp.materials.Material)' when the method is not the plugin's."""
+    """' (inherited from fourdp.stimuli.materials.Material)' when the method is not the plugin's."""
     for klass in type(obj).__mro__:
         if method in vars(klass):
             if klass is type(obj) or klass.__module__ == type(obj).__module__:
@@ -92,7 +91,7 @@ def error(obj, call: str, problem: str, method: str | None = None) -> PluginErro
     return PluginError(f"{describe(obj)}: {call}{inherited} {problem}", file=plugin_file(obj))
 
 
-def _show(value) -> str:
+def show(value) -> str:
     """A short rendering of what a plugin returned."""
     if value is None:
         return "None"
@@ -108,7 +107,7 @@ def _show(value) -> str:
     return text if len(text) <= 60 else f"a {type(value).__name__} ({text[:40]}…)"
 
 
-def _raised(obj, call: str, exc: Exception, method: str) -> PluginError:
+def raised(obj, call: str, exc: Exception, method: str) -> PluginError:
     msg = " ".join(str(exc).split())
     return error(obj, call, f"raised {type(exc).__name__}" + (f": {msg}" if msg else ""),
                  method)
@@ -122,9 +121,9 @@ def _array(value, obj, call: str, shape: tuple, what: str, method: str,
     try:
         a = np.asarray(value, dtype=float)
     except (TypeError, ValueError):
-        raise error(obj, call, f"returned {_show(value)}; {what}", method) from None
+        raise error(obj, call, f"returned {show(value)}; {what}", method) from None
     if a.ndim != len(shape) or any(s is not None and s != n for s, n in zip(shape, a.shape)):
-        got = _show(value) if a.size <= 8 else f"an array of shape {a.shape}"
+        got = show(value) if a.size <= 8 else f"an array of shape {a.shape}"
         raise error(obj, call, f"returned {got}; {what}", method)
     if a.size and not _isfinite(float(a.sum())) and not np.isfinite(a).all():
         bad = tuple(int(i) for i in np.argwhere(~np.isfinite(a))[0])
@@ -137,7 +136,7 @@ def _array(value, obj, call: str, shape: tuple, what: str, method: str,
         else:
             where = ""
         raise error(obj, call, f"returned {float(a[bad])!r}{where}"
-                    + (f" in {_show(a)}" if 1 < a.size <= 8 else "") + f"; {what}", method)
+                    + (f" in {show(a)}" if 1 < a.size <= 8 else "") + f"; {what}", method)
     return a
 
 
@@ -155,12 +154,12 @@ def material_at(mat, t: float):
     except (UserError, SolverError):
         raise
     except Exception as exc:
-        raise _raised(mat, f"moduli(t = {t:g} s)", exc, "moduli") from exc
+        raise raised(mat, f"moduli(t = {t:g} s)", exc, "moduli") from exc
     try:
         E, nu, c = moduli
         E, nu, c = float(E), float(nu), float(c)
     except (TypeError, ValueError):
-        raise error(mat, f"moduli(t = {t:g} s)", f"returned {_show(moduli)}; it must return "
+        raise error(mat, f"moduli(t = {t:g} s)", f"returned {show(moduli)}; it must return "
                     "(E, nu, viscosity): three finite numbers", "moduli") from None
     if not (E > 0.0 and -1.0 < nu < 0.5 and c >= 0.0 and _isfinite(E + c)):
         raise _moduli_error(mat, t, E, nu, c)
@@ -170,7 +169,7 @@ def material_at(mat, t: float):
         raise
     except Exception as exc:
         _blame_strain(mat, t, exc)
-        raise _raised(mat, f"eigenstrain(t = {t:g} s)", exc, "eigenstrain") from exc
+        raise raised(mat, f"eigenstrain(t = {t:g} s)", exc, "eigenstrain") from exc
     if type(eps) is not np.ndarray or type(rate) is not np.ndarray or eps.shape != (3,) \
             or rate.shape != (3,) or not _isfinite(sum(eps.tolist()) + sum(rate.tolist())):
         _blame_strain(mat, t, None)
@@ -206,7 +205,7 @@ def _blame_strain(mat, t: float, exc) -> None:
         except (UserError, SolverError):
             raise
         except Exception as inner:
-            raise _raised(mat, call, inner, method) from inner
+            raise raised(mat, call, inner, method) from inner
         _array(value, mat, call, (3,), STRAIN, method)
 
 
@@ -230,9 +229,9 @@ def term_evaluate(term, u, t: float, ndof: int):
     except (UserError, SolverError):
         raise
     except Exception as exc:
-        raise _raised(term, call, exc, "evaluate") from exc
+        raise raised(term, call, exc, "evaluate") from exc
     if not (isinstance(out, tuple) and len(out) == 4):
-        raise error(term, call, f"returned {_show(out)}; it must return (R, rows, cols, "
+        raise error(term, call, f"returned {show(out)}; it must return (R, rows, cols, "
                     "values): the residual (ndof,) and its tangent as triplets", "evaluate")
     r, i, j, v = out
     if type(r) is not np.ndarray or r.shape != (ndof,) or not _isfinite(float(r.sum())):
@@ -268,14 +267,14 @@ def term_couplings(term, n_nodes: int):
     except (UserError, SolverError):
         raise
     except Exception as exc:
-        raise _raised(term, call, exc, "couplings") from exc
+        raise raised(term, call, exc, "couplings") from exc
     if out is None:
         return None
     groups = []
     for g in out:
         a = np.asarray(g)
         if a.ndim != 1 or (a.size and a.dtype.kind not in "iu"):
-            raise error(term, call, f"returned a group {_show(a)}; each group must be a "
+            raise error(term, call, f"returned a group {show(a)}; each group must be a "
                         "1-D array of integer node indices", "couplings")
         if a.size and (int(a.min()) < 0 or int(a.max()) >= n_nodes):
             raise error(term, call, f"returned nodes from {int(a.min())} to {int(a.max())}; "
@@ -300,7 +299,7 @@ def metric_call(metric, method: str, positions, model, times=None, rows: int | N
     except (UserError, SolverError):
         raise
     except Exception as exc:
-        raise _raised(metric, call, exc, method) from exc
+        raise raised(metric, call, exc, method) from exc
     if method in ("evaluate", "evaluate_signed"):
         return _array(value, metric, call, (nt,), f"it must return one finite number per "
                       f"frame (an array of shape ({nt},))", method, frames=times)
@@ -322,59 +321,3 @@ def metric_call(metric, method: str, positions, model, times=None, rows: int | N
 def metric_value(metric, positions, model, times=None) -> float:
     """The checked metric of the last frame."""
     return float(metric_call(metric, "evaluate", positions, model, times)[-1])
-
-
-# -- diagnosis candidates -------------------------------------------------------------------
-
-def candidate_parameters(candidate, ctx) -> list:
-    """``candidate.parameters(ctx)`` checked: a non-empty list of
-    :class:`fourdp.diagnose.Parameter` with unique names, finite bounds and a start inside
-    them."""
-    from .diagnose.candidates import Parameter
-    call = "parameters(ctx)"
-    try:
-        params = candidate.parameters(ctx)
-    except (UserError, SolverError):
-        raise
-    except Exception as exc:
-        raise _raised(candidate, call, exc, "parameters") from exc
-    if not isinstance(params, (list, tuple)) or not params or \
-            not all(isinstance(p, Parameter) for p in params):
-        raise error(candidate, call, f"returned {_show(params)}; it must return a non-empty "
-                    "list of fourdp.diagnose.Parameter", "parameters")
-    names = [p.name for p in params]
-    for p in params:
-        if names.count(p.name) > 1:
-            raise error(candidate, call, f"returned the parameter name {p.name!r} twice; "
-                        "names must be unique", "parameters")
-        try:
-            lo, hi, start = float(p.lower), float(p.upper), float(p.start)
-        except (TypeError, ValueError):
-            raise error(candidate, call, f"returned parameter {p.name!r} with a bound or "
-                        "start that is not a number", "parameters") from None
-        if not (_isfinite(lo) and _isfinite(hi) and _isfinite(start) and lo <= start <= hi):
-            raise error(candidate, call, f"returned parameter {p.name!r} with lower = {lo!r}, "
-                        f"upper = {hi!r}, start = {start!r}; they must be finite with lower "
-                        "<= start <= upper", "parameters")
-    return list(params)
-
-
-def candidate_apply(candidate, data: dict, values: dict, ctx) -> dict:
-    """``candidate.apply(data, values, ctx)`` checked: it must return the model's tables
-    (a dict with the model file's tables)."""
-    shown = ", ".join(f"{k} = {v:.4g}" for k, v in values.items())
-    call = f"apply(data, {{{shown}}}, ctx)"
-    try:
-        out = candidate.apply(data, values, ctx)
-    except (UserError, SolverError):
-        raise
-    except Exception as exc:
-        raise _raised(candidate, call, exc, "apply") from exc
-    if not isinstance(out, dict):
-        raise error(candidate, call, f"returned {_show(out)}; it must return the model's "
-                    "tables (the dict it was given, changed)", "apply")
-    missing = [k for k in ("geometry", "mesh", "materials") if k in data and k not in out]
-    if missing:
-        raise error(candidate, call, f"returned tables without {', '.join(missing)}; it "
-                    "must return the whole model (the dict it was given, changed)", "apply")
-    return out

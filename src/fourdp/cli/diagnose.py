@@ -1,7 +1,6 @@
 """``studyctl diagnose MODEL.toml RECORDING.csv``: the diagnosis on the command line.
 
-The command is defined here and registered on the ``studyctl`` group by the CLI. It
-prints a summary (the verdict, where the mismatch lies, the ranking) on stdout, progress
+It prints a summary (the verdict, where the mismatch lies, the ranking) on stdout, progress
 on stderr, and writes ``report.md``, ``diagnosis.json`` and PNG figures to ``--out``;
 ``--json`` prints exactly one JSON object instead of the summary::
 
@@ -14,14 +13,15 @@ on stderr, and writes ``report.md``, ``diagnosis.json`` and PNG figures to ``--o
 ``unexplained`` (significant, but no candidate explains it) or ``undetermined`` (the
 noise level cannot be estimated: give ``--noise``). ``distinguishable`` is false when
 other explanations fit as well (BIC within 6); ``rivals`` names them and ``suggestion``
-says which measurement would tell them apart. Register it on a group with
-``group.add_command(diagnose_command)``.
+says which measurement would tell them apart.
 
 A traced contour as RECORDING (a Kappa export or an ``x,y`` CSV) is diagnosed by
 :func:`fourdp.diagnose.contour.diagnose_contour` (``--scale``, ``--noise`` = the tracing
 accuracy, ``--line``, ``--keep-length``).
 
 User errors are :class:`fourdp.UserError` (one line, exit 2, through the group).
+Registered on the ``studyctl`` group by :mod:`fourdp.cli`; ``group.add_command(
+diagnose_command)`` puts it on another.
 """
 
 from __future__ import annotations
@@ -34,13 +34,7 @@ import click
 from rich.console import Console
 from rich.table import Table
 
-from ..plugins import plugin_manager
-
-
-def _plugins(ctx: click.Context):
-    app = ctx.obj
-    plugins = getattr(app, "plugins", None)
-    return plugins if plugins is not None else plugin_manager()
+from .app import App, pass_app
 
 
 @click.command("diagnose")
@@ -71,8 +65,8 @@ def _plugins(ctx: click.Context):
                    "fraction of the thickness).")
 @click.option("--keep-length", is_flag=True,
               help="Contours: keep the model's length (default: match the traced length).")
-@click.pass_context
-def diagnose_command(ctx: click.Context, model_file: str, recording_file: str,
+@pass_app
+def diagnose_command(app: App, model_file: str, recording_file: str,
                      out_dir: str | None, as_json: bool, candidates: str | None,
                      noise: float | None, no_combine: bool, no_refine: bool, budget: int,
                      no_figures: bool, mesh_correction: bool, scale: float, line: str,
@@ -81,8 +75,8 @@ def diagnose_command(ctx: click.Context, model_file: str, recording_file: str,
     out, fit it and show the fit improve. RECORDING may also be a traced contour (a
     Kappa export or an x,y CSV: one photo, no marker identity; give --noise, the tracing
     accuracy, and --scale)."""
-    from . import diagnose
-    from .report import write_report
+    from ..diagnose import diagnose
+    from ..diagnose.report import write_report
 
     err = Console(stderr=True)
     t0 = time.perf_counter()
@@ -91,12 +85,12 @@ def diagnose_command(ctx: click.Context, model_file: str, recording_file: str,
         err.print(f"[dim]{time.perf_counter() - t0:6.1f} s[/dim]  {message}", highlight=False)
 
     names = [n.strip() for n in candidates.split(",") if n.strip()] if candidates else None
-    from .contour import is_contour_file
+    from ..diagnose.contour import is_contour_file
     if is_contour_file(recording_file):
-        _contour(ctx, model_file, recording_file, out_dir, as_json, names, noise, budget,
+        _contour(app, model_file, recording_file, out_dir, as_json, names, noise, budget,
                  scale, line, keep_length, progress)
         return
-    d = diagnose(model_file, recording_file, _plugins(ctx), candidates=names, noise=noise,
+    d = diagnose(model_file, recording_file, app.plugins, candidates=names, noise=noise,
                  combine=not no_combine, refine=not no_refine, budget=budget,
                  mesh_correction=mesh_correction, progress=progress, workers=workers)
     out = Path(out_dir) if out_dir else Path("runs") / f"diagnose_{d.model_name}"
@@ -108,14 +102,14 @@ def diagnose_command(ctx: click.Context, model_file: str, recording_file: str,
     _summary(Console(soft_wrap=True), d, report)
 
 
-def _contour(ctx, model_file, contour_file, out_dir, as_json, names, noise, budget, scale,
+def _contour(app, model_file, contour_file, out_dir, as_json, names, noise, budget, scale,
              line, keep_length, progress) -> None:
     """``diagnose`` of a traced contour (:mod:`fourdp.diagnose.contour`)."""
     from ..contours.io import read_contour
     from ..contours.simulated import LINES
     from ..errors import UserError
     from ..modelfile import read_model_data
-    from .contour import diagnose_contour, write_contour_report
+    from ..diagnose.contour import diagnose_contour, write_contour_report
 
     if noise is None:
         raise UserError("a contour needs the tracing accuracy: give --noise (in the contour's "
@@ -130,7 +124,7 @@ def _contour(ctx, model_file, contour_file, out_dir, as_json, names, noise, budg
                         "in [0, 1]", field="--line")
     contour = read_contour(contour_file, scale)
     d = diagnose_contour(read_model_data(model_file), Path(model_file), contour,
-                         _plugins(ctx), sigma=noise, line=which, candidates=names,
+                         app.plugins, sigma=noise, line=which, candidates=names,
                          budget=budget, length_path=None if keep_length else "geometry.length",
                          progress=progress)
     out = Path(out_dir) if out_dir else Path("runs") / f"diagnose_{Path(contour_file).stem}"

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from .study.manifest import FORMAT as STUDY_FORMAT
+from ..study.manifest import FORMAT as STUDY_FORMAT
 
 KINDS = ("result", "design", "study")
 

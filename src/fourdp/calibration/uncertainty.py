@@ -29,27 +29,25 @@ changed in both the calibration and the design model.
 From the command line (the file format is :func:`load_uncertainty`'s)::
 
     studyctl uncertainty studies/gripper_uncertainty.toml [--json] [--method linear]
-    python -m fourdp.uncertainty studies/gripper_uncertainty.toml     # the same
 """
 
 from __future__ import annotations
 
 import math
-import sys
 import time
 from dataclasses import dataclass, field, replace
 from pathlib import Path
 
 import numpy as np
 
-from .config import load_toml
-from .design import paths
-from .design.designfile import DesignSpec, load_design
-from .design.loop import run_design
-from .errors import SolverError, UserError
-from .modelfile import build_model
-from .plugin_checks import metric_value
-from .plugins import Plugins, plugin_manager
+from ..config import load_toml
+from ..design import paths
+from ..design.designfile import DesignSpec, load_design
+from ..design.loop import run_design
+from ..errors import SolverError, UserError
+from ..modelfile import build_model
+from ..plugins.checks import metric_value
+from ..plugins import Plugins, plugin_manager
 
 METHODS = ("linear", "monte_carlo", "both")
 
@@ -433,8 +431,3 @@ def format_report(res: UncertaintyResult) -> str:
                   + ("yes" if cmp["within_combined_uncertainty"] else "no")]
     lines.append(f"  {res.simulations} simulations, {res.wall_time_s:.1f} s")
     return "\n".join(lines)
-
-
-if __name__ == "__main__":          # an alias of ``studyctl uncertainty``
-    from fourdp.cli import alias
-    sys.exit(alias(["uncertainty"], "python -m fourdp.uncertainty"))
