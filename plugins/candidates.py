@@ -53,7 +53,7 @@ from fourdp.fe.mesh import layer_intervals
 G_EARTH = 9810.0          # mm/s²
 
 
-def _tables(data: dict, key: str) -> list[dict]:
+def tables(data: dict, key: str) -> list[dict]:
     """An array of tables (``[[key]]``); a single ``[key]`` table counts as one."""
     value = data.get(key) or []
     return [value] if isinstance(value, dict) else list(value)
@@ -96,6 +96,42 @@ def _hydrogels(ctx, data, exponential=True) -> list[str]:
     return names
 
 
+class ActiveMaterialChange(Candidate):
+    """One parameter that changes every active material (and the copies other candidates
+    made of it) the same way: a subclass says how (:meth:`change`)."""
+
+    def applies(self, ctx):
+        return None if ctx.active else "no material has a stimulus strain"
+
+    def change(self, mat: dict, value: float) -> None:
+        """Change one material's table ``mat`` for the parameter's ``value``."""
+        raise NotImplementedError
+
+    def apply(self, data, values, ctx):
+        (value,) = values.values()
+        for name in ctx.active_in(data):
+            self.change(data["materials"][name], value)
+        return data
+
+
+class ActiveMaterialFactor(ActiveMaterialChange):
+    """A factor on one field of every active material: one parameter ``scale``, nominal
+    1, log-uniform over ``RANGE``; a subclass names the field (``QUANTITY``)."""
+
+    #: (lower, upper, start) of the factor
+    RANGE: tuple[float, float, float] = (0.5, 2.0, 1.1)
+    #: the scaled quantity in words ("E of the active material")
+    QUANTITY = ""
+
+    def parameters(self, ctx):
+        lower, upper, start = self.RANGE
+        return [Parameter("scale", "1", lower, upper, start, log=True, nominal=1.0,
+                          description=f"factor on {self.QUANTITY}")]
+
+    def describe(self, values):
+        return f"{self.QUANTITY} × {values['scale']:.4g}"
+
+
 class Gravity(Candidate):
     name = "gravity"
     title = "gravity (self-weight, with buoyancy)"
@@ -106,7 +142,7 @@ class Gravity(Candidate):
                    "only the net weight changes sign; weigh the fluid's density.")
 
     def applies(self, ctx):
-        for load in _tables(ctx.data, "loads"):
+        for load in tables(ctx.data, "loads"):
             if load.get("kind") == "gravity":
                 return "the model already has gravity"
         return None
@@ -125,9 +161,9 @@ class Gravity(Candidate):
     def apply(self, data, values, ctx):
         g = [0.0] * ctx.model.mesh.dim
         g[1] = -G_EARTH
-        data["loads"] = _tables(data, "loads") + [{"kind": "gravity", "g": g}]
+        data["loads"] = tables(data, "loads") + [{"kind": "gravity", "g": g}]
         if values["fluid_density"] > 0:
-            data["terms"] = _tables(data, "terms") + [
+            data["terms"] = tables(data, "terms") + [
                 {"kind": "buoyancy", "fluid_density": float(values["fluid_density"]),
                  "g": list(g)}]
         return data
@@ -179,7 +215,7 @@ class ClampCompliance(Candidate):
     ROTATIONAL = (1e-5, 1e2)
 
     def _fixes(self, ctx):
-        return [i for i, c in enumerate(_tables(ctx.data, "constraints"))
+        return [i for i, c in enumerate(tables(ctx.data, "constraints"))
                 if c.get("kind") == "fix"]
 
     def applies(self, ctx):
@@ -221,7 +257,7 @@ class ClampCompliance(Candidate):
         dim = ctx.model.mesh.dim
         keep, terms = [], []
         groups = {g.label: g for g in ctx.model.constraints.groups if g.kind == "fix"}
-        for i, c in enumerate(_tables(data, "constraints")):
+        for i, c in enumerate(tables(data, "constraints")):
             if c.get("kind") != "fix":
                 keep.append(c)
                 continue
@@ -245,7 +281,7 @@ class ClampCompliance(Candidate):
                 terms.append({"kind": "springs", "nodes": copy.deepcopy(c["nodes"]),
                               "stiffness": [k if a in axes else 0.0 for a in "xyz"[:dim]]})
         data["constraints"] = keep
-        data["terms"] = _tables(data, "terms") + terms
+        data["terms"] = tables(data, "terms") + terms
         return data
 
     def note(self, ctx):
@@ -262,7 +298,7 @@ class ClampCompliance(Candidate):
         return text
 
 
-class OnsetDelay(Candidate):
+class OnsetDelay(ActiveMaterialChange):
     name = "onset_delay"
     title = "a delay of the stimulus onset"
     explanation = ("The stimulus reaches the part later than the recording's clock says "
@@ -271,17 +307,12 @@ class OnsetDelay(Candidate):
     measurement = ("Record the first seconds after the stimulus densely, or log the "
                    "stimulus itself (immersion, temperature, voltage) on the same clock.")
 
-    def applies(self, ctx):
-        return None if ctx.active else "no material has a stimulus strain"
-
     def parameters(self, ctx):
         return [Parameter("delay", "s", 0.0, 0.3 * ctx.span, 0.03 * ctx.span, nominal=0.0,
                           description="time from t = 0 to the stimulus onset")]
 
-    def apply(self, data, values, ctx):
-        for name in ctx.active_in(data):
-            data["materials"][name]["delay"] = values["delay"]
-        return data
+    def change(self, mat, value):
+        mat["delay"] = value
 
     def describe(self, values):
         return f"the stimulus starts {values['delay']:.4g} s late"
@@ -652,13 +683,15 @@ class DiffusionLimitedSwelling(SwellingGradient):
                 f"{values['diffusivity']:.4g} mm²/s")
 
 
-class ViscousRetardation(Candidate):
+class ViscousRetardation(ActiveMaterialFactor):
     name = "viscous_retardation"
     title = "viscous retardation (a higher viscosity)"
     explanation = ("The active material is more viscous than assumed: the part follows "
                    "its stimulus with a lag, in the transient only.")
     measurement = ("A creep or stress-relaxation test of the active material gives its "
                    "viscosity directly.")
+    RANGE = (0.1, 1000.0, 10.0)
+    QUANTITY = "the active material's viscosity"
 
     def applies(self, ctx):
         if not ctx.active:
@@ -668,18 +701,8 @@ class ViscousRetardation(Candidate):
             return "the active material has no viscosity to scale"
         return None
 
-    def parameters(self, ctx):
-        return [Parameter("scale", "1", 0.1, 1000.0, 10.0, log=True, nominal=1.0,
-                          description="factor on the active material's viscosity")]
-
-    def apply(self, data, values, ctx):
-        for name in ctx.active_in(data):
-            mat = data["materials"][name]
-            mat["viscosity"] = float(mat.get("viscosity", 0.0)) * values["scale"]
-        return data
-
-    def describe(self, values):
-        return f"the active material's viscosity × {values['scale']:.4g}"
+    def change(self, mat, factor):
+        mat["viscosity"] = float(mat.get("viscosity", 0.0)) * factor
 
 
 class RigidPlane(Candidate):
@@ -736,7 +759,7 @@ class RigidPlane(Candidate):
             bottom = mesh.node_set("bottom")
             area = float(np.prod(np.ptp(mesh.X[bottom][:, [0, 2]], axis=0))) / bottom.size
             floor["stiffness"] = float(values["stiffness"]) * area
-        data["terms"] = _tables(data, "terms") + [floor]
+        data["terms"] = tables(data, "terms") + [floor]
         return data
 
     def describe(self, values):
@@ -777,7 +800,7 @@ class SwellingAnisotropy(Candidate):
         return f"swelling × {1 + 2 * b:.3f} along the print direction, × {1 - b:.3f} across it"
 
 
-class SwellingScale(Candidate):
+class SwellingScale(ActiveMaterialFactor):
     name = "swelling_scale"
     title = "a scale error in the calibrated swelling strain (u∞, c_g or u(T))"
     explanation = ("The calibrated free swelling strain (u∞, an EAP gel's gradient factor "
@@ -785,6 +808,8 @@ class SwellingScale(Candidate):
                    "temperature or solvent): the whole response scales.")
     measurement = ("A free-swelling test of the active material alone measures u∞ "
                    "directly.")
+    RANGE = (0.5, 2.0, 1.05)
+    QUANTITY = "the active material's free strain"
 
     def applies(self, ctx):
         if not ctx.active or not all(_strain_field(ctx.data["materials"][m])
@@ -792,42 +817,22 @@ class SwellingScale(Candidate):
             return "no active material with u_inf, c_g or a strain table"
         return None
 
-    def parameters(self, ctx):
-        return [Parameter("scale", "1", 0.5, 2.0, 1.05, log=True, nominal=1.0,
-                          description="factor on the active material's free strain")]
-
-    def apply(self, data, values, ctx):
-        for name in ctx.active_in(data):
-            _scale_strain(data["materials"][name], values["scale"])
-        return data
-
-    def describe(self, values):
-        return f"the free swelling strain × {values['scale']:.4g}"
+    def change(self, mat, factor):
+        _scale_strain(mat, factor)
 
 
-class StiffnessScale(Candidate):
+class StiffnessScale(ActiveMaterialFactor):
     name = "stiffness_scale"
     title = "a scale error in the active material's modulus E"
     explanation = ("The active material's Young's modulus is off by a factor: the "
                    "stiffness ratio of the layers, hence the bending, changes.")
     measurement = ("A tensile or indentation test of the active material measures E "
                    "directly.")
+    RANGE = (0.2, 5.0, 1.1)
+    QUANTITY = "E of the active material"
 
-    def applies(self, ctx):
-        return None if ctx.active else "no material has a stimulus strain"
-
-    def parameters(self, ctx):
-        return [Parameter("scale", "1", 0.2, 5.0, 1.1, log=True, nominal=1.0,
-                          description="factor on E of the active material")]
-
-    def apply(self, data, values, ctx):
-        for name in ctx.active_in(data):
-            mat = data["materials"][name]
-            mat["E"] = float(mat["E"]) * values["scale"]
-        return data
-
-    def describe(self, values):
-        return f"E of the active material × {values['scale']:.4g}"
+    def change(self, mat, factor):
+        mat["E"] = float(mat["E"]) * factor
 
 
 @fourdp.hookimpl

@@ -19,6 +19,7 @@ import numpy as np
 
 import fourdp
 from fourdp.diagnose import Candidate, Parameter
+from fourdp_plugins.candidates import tables
 
 
 def _closest_approach(rec, far: float) -> float:
@@ -64,9 +65,8 @@ class SelfContact(Candidate):
                                       "compliant surface; no contact in the limit 0)")]
 
     def apply(self, data, values, ctx):
-        terms = data.get("terms") or []
-        terms = [terms] if isinstance(terms, dict) else list(terms)
-        data["terms"] = terms + [{"kind": "self_contact", "stiffness": values["stiffness"]}]
+        data["terms"] = tables(data, "terms") + [{"kind": "self_contact",
+                                                   "stiffness": values["stiffness"]}]
         return data
 
     def describe(self, values):

@@ -128,6 +128,13 @@ def _spread(g: np.ndarray, nodes: np.ndarray, d: np.ndarray) -> None:
     np.add.at(g, nodes, d / len(nodes))
 
 
+def _spread_difference(g: np.ndarray, head: np.ndarray, tail: np.ndarray,
+                       d: np.ndarray) -> None:
+    """Add the gradient d of (head's mean − tail's mean) to their nodes."""
+    _spread(g, head, d)
+    _spread(g, tail, -d)
+
+
 def _dangle(c: np.ndarray) -> np.ndarray:
     """d atan2(c_y, c_x) / dc."""
     return np.array([-c[1], c[0]]) / float(c @ c)
@@ -164,20 +171,43 @@ class ChordLength(fourdp.Metric):
         g = np.zeros_like(P)
         for a, b in (("left_top", "right_top"), ("left_bottom", "right_bottom")):
             na, nb = model.mesh.node_set(a), model.mesh.node_set(b)
-            c = P[nb].mean(axis=0) - P[na].mean(axis=0)
-            _spread(g, nb, 0.5 * _unit(c))
-            _spread(g, na, -0.5 * _unit(c))
+            _spread_difference(g, nb, na, 0.5 * _unit(P[nb].mean(axis=0) - P[na].mean(axis=0)))
         return g
 
 
-class ChordFixed(fourdp.Metric):
+class AnchorToTip(fourdp.Metric):
+    """A metric of the line from the fixed part (``anchor``, default: the end of the fixed
+    part) to a ``tip`` point (a node set or ``[x, y]``)."""
+
+    options = ("anchor", "tip")
+    #: the tip when the options table does not name one
+    TIP = "right_top"
+
+    def __init__(self, anchor=None, tip=None):
+        self.anchor, self.tip = anchor, self.TIP if tip is None else tip
+
+
+class AngleMetric(fourdp.Metric):
+    """|θ| in degrees of a signed angle θ (rad per frame) that a subclass's ``_angle``
+    gives."""
+
+    unit = "deg"
+
+    def evaluate(self, positions, model):
+        return np.abs(np.degrees(self._angle(positions, model)))
+
+    def _final_and_sign(self, positions, model):
+        """The last frame's positions, and d|θ°|/dθ there."""
+        hist = np.asarray(positions, float)
+        hist = hist[None] if hist.ndim == 2 else hist
+        return hist[-1], np.sign(self._angle(hist, model)[-1]) * np.degrees(1.0)
+
+
+class ChordFixed(AnchorToTip):
     name = "chord_fixed"
     unit = "mm"
     description = "l_c: distance from the end of the fixed part to the free tip"
-    options = ("anchor", "tip")
-
-    def __init__(self, anchor=None, tip="right_bottom"):
-        self.anchor, self.tip = anchor, tip
+    TIP = "right_bottom"
 
     def evaluate(self, positions, model):
         a = _point(positions, _anchor(model, self.anchor))
@@ -187,21 +217,14 @@ class ChordFixed(fourdp.Metric):
     def gradient(self, positions, model):
         P = _last(positions)
         na, nb = _anchor(model, self.anchor), resolve_point(model, self.tip)
-        c = _unit(P[nb].mean(axis=0) - P[na].mean(axis=0))
         g = np.zeros_like(P)
-        _spread(g, nb, c)
-        _spread(g, na, -c)
+        _spread_difference(g, nb, na, _unit(P[nb].mean(axis=0) - P[na].mean(axis=0)))
         return g
 
 
-class BendingAngle(fourdp.Metric):
+class BendingAngle(AngleMetric, AnchorToTip):
     name = "bending_angle"
-    unit = "deg"
     description = "θ: angle from the horizontal of the line fixed part → tip (chord angle)"
-    options = ("anchor", "tip")
-
-    def __init__(self, anchor=None, tip="right_top"):
-        self.anchor, self.tip = anchor, tip
 
     def _points(self, model):
         """(tip nodes, anchor nodes, base edge nodes or None for a fixed part)."""
@@ -226,19 +249,12 @@ class BendingAngle(fourdp.Metric):
         # continuous from the as-printed angle, so a first frame near ±180° cannot flip it
         return ang - 2 * np.pi * np.round((ang[0] - ang0) / (2 * np.pi))
 
-    def evaluate(self, positions, model):
-        return np.abs(np.degrees(self._angle(positions, model)))
-
     def gradient(self, positions, model):
-        hist = np.asarray(positions, float)
-        hist = hist[None] if hist.ndim == 2 else hist
-        sign = np.sign(self._angle(hist, model)[-1]) * np.degrees(1.0)
-        P = hist[-1]
+        P, sign = self._final_and_sign(positions, model)
         tip, anchor, edge = self._points(model)
         g = np.zeros_like(P)
         dc = _dangle(P[tip, :2].mean(axis=0) - P[anchor, :2].mean(axis=0))
-        _spread(g[:, :2], tip, sign * dc)
-        _spread(g[:, :2], anchor, -sign * dc)
+        _spread_difference(g[:, :2], tip, anchor, sign * dc)
         if edge is not None:                    # the base angle is subtracted
             de = _dangle(P[edge[1], :2] - P[edge[0], :2])
             g[edge[1], :2] -= sign * de
@@ -263,9 +279,8 @@ def end_tangent_weights(X: np.ndarray, order: int) -> tuple[np.ndarray, np.ndarr
     return derivative_at(X[:n], X[0]), derivative_at(X[-n:], X[-1])
 
 
-class TipTangentAngle(fourdp.Metric):
+class TipTangentAngle(AngleMetric):
     name = "tip_tangent_angle"
-    unit = "deg"
     description = "θ_t: angle of the tangent at the tip of a node row (default bottom)"
     options = ("row", "reference")
 
@@ -303,14 +318,8 @@ class TipTangentAngle(fourdp.Metric):
         # continuous from the as-printed angle (0 for a straight row)
         return ang - 2 * np.pi * np.round(ang[0] / (2 * np.pi))
 
-    def evaluate(self, positions, model):
-        return np.abs(np.degrees(self._angle(positions, model)))
-
     def gradient(self, positions, model):
-        hist = np.asarray(positions, float)
-        hist = hist[None] if hist.ndim == 2 else hist
-        sign = np.sign(self._angle(hist, model)[-1]) * np.degrees(1.0)
-        P = hist[-1]
+        P, sign = self._final_and_sign(positions, model)
         nodes, c0, c1, start = self._parts(model)
         n = len(c1)
         g = np.zeros_like(P)

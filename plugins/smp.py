@@ -170,23 +170,7 @@ class ShapeMemoryPolymer(fourdp.Material):
         if len(pre) not in (1, 3):
             raise table.error("pre_strain", "must be one number (all axes) or three (x, y, z)")
         kw["pre_strain"] = pre * 3 if len(pre) == 1 else pre
-        has_table, has_ramps = "programme" in table, "ramps" in table
-        if has_table == has_ramps:
-            raise table.error(None, "needs either programme = [[t, T], ...] or T_start with "
-                              "ramps = [...]")
-        if has_table:
-            prog = Programme.from_rows(table)
-        else:
-            T_start = table.number("T_start", positive=True)
-            ramps = table.raw("ramps")
-            if not isinstance(ramps, list) or not ramps or not all(
-                    isinstance(r, dict) for r in ramps):
-                raise table.error("ramps", "must be a list of { to, rate }, { to, duration } "
-                                  "or { hold } tables")
-            try:
-                prog = Programme.from_ramps(T_start, ramps)
-            except UserError as exc:
-                raise table.error("ramps", exc.message) from None
+        prog = Programme.from_table(table, instead="ramps")
         try:
             obj = cls(name, programme=prog, **kw)
         except UserError as exc:

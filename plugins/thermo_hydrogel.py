@@ -186,18 +186,7 @@ class ThermoHydrogel(fourdp.Material):
                 if kw[key] is None:
                     raise table.error(key, "is required with E_high (the modulus follows "
                                       "the transition)")
-        has_prog = "programme" in table
-        has_ramp = "T_start" in table or "T_end" in table
-        if has_prog == has_ramp:
-            raise table.error(None, "needs either programme = [[t, T], ...] or T_start and "
-                              "T_end (K) with an optional ramp (s)")
-        if has_prog:
-            prog = TemperatureProgramme.from_rows(table)
-        else:
-            T_start = table.number("T_start", positive=True)
-            T_end = table.number("T_end", positive=True)
-            ramp = table.number("ramp", 1.0, positive=True)
-            prog = TemperatureProgramme.ramp(T_start, T_end, ramp)
+        prog = TemperatureProgramme.from_table(table, instead="ramp")
         try:
             obj = cls(name, programme=prog, **kw, **common)
         except UserError as exc:

@@ -1,11 +1,12 @@
 """A thermally softening, thermally expanding gel: ``moduli(t)`` and the shared programme.
 
 A temperature-driven material gets its temperature history from the core's one
-temperature programme, :class:`fourdp.stimuli.programmes.TemperatureProgramme` (the SMP and the
-thermo-responsive hydrogel use it too): points (t s, T K), linear in between and held
-outside; ``from_rows(table)`` reads ``programme = [[t, T], ...]`` with one-line errors,
-``from_ramps(T_start, ramps)`` and ``ramp(T_start, T_end, duration)`` build others, and
-``T(t)``, ``rate(t)`` and ``T_max(t)`` evaluate it. Here the gel expands freely by
+temperature programme, :class:`fourdp.stimuli.programmes.TemperatureProgramme` (the SMP
+and the thermo-responsive hydrogel use it too): points (t s, T K), linear in between and
+held outside; ``from_rows(table)`` reads ``programme = [[t, T], ...]`` with one-line
+errors, ``from_table(table, instead="ramps" | "ramp")`` that or a list of ramps or one
+ramp, ``from_ramps(T_start, ramps)`` and ``ramp(T_start, T_end, duration)`` build others,
+and ``T(t)``, ``rate(t)`` and ``T_max(t)`` evaluate it. Here the gel expands freely by
 α (T − T_ref) on every axis and softens as E(T) = E e^(−s (T − T_ref)), T_ref = T(0)
 (stress-free as printed), with a constant viscosity c, so its time constant c/E(T) grows
 as it warms::

@@ -7,6 +7,10 @@ drops attrs in arithmetic, so the table, not the arrays, is the source of truth)
 
 from __future__ import annotations
 
+from pathlib import Path
+
+from .errors import UserError
+
 VARIABLES: dict[str, tuple[tuple[str, ...], str, str]] = {
     "time": (("time",), "s", "time since the stimulus started"),
     "position": (("time", "node", "axis"), "mm", "current nodal position"),
@@ -55,6 +59,20 @@ VARIABLES: dict[str, tuple[tuple[str, ...], str, str]] = {
 }
 
 AXIS_NAMES = ("x", "y", "z")
+
+
+def open_record(path: str | Path, what: str):
+    """An HDF5 file of fourdp's opened for reading (an ``h5py.File``; close it, e.g. in a
+    ``with``); a missing or unreadable file is one line naming it and ``what`` it should
+    be."""
+    import h5py             # the table above is read where h5py is not wanted
+    path = Path(path)
+    if not path.exists():
+        raise UserError("file not found", file=str(path))
+    try:
+        return h5py.File(path, "r")
+    except OSError as exc:
+        raise UserError(f"cannot read as {what} ({exc})", file=str(path)) from None
 
 
 def attrs(name: str) -> dict:

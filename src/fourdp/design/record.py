@@ -209,13 +209,7 @@ def quantity_coords(header: dict, n: int) -> dict:
 
 def open_design(path: str | Path) -> xr.Dataset:
     """Read a design record written by ``studyctl design``."""
-    path = Path(path)
-    if not path.exists():
-        raise UserError("file not found", file=str(path))
-    try:
-        with h5py.File(path, "r") as f:
-            if "design" not in f:
-                raise UserError("not a fourdp design record (no 'design' group)", file=str(path))
-            return read_iterations(f["design"])
-    except OSError as exc:
-        raise UserError(f"cannot read ({exc})", file=str(path)) from None
+    with schema.open_record(path, "a fourdp design record") as f:
+        if "design" not in f:
+            raise UserError("not a fourdp design record (no 'design' group)", file=str(path))
+        return read_iterations(f["design"])

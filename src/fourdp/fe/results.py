@@ -127,18 +127,12 @@ def _dataset(data: dict, times: np.ndarray, dim: int, attrs: dict,
 
 def open_result(path: str | Path) -> xr.Dataset:
     """Read a result file written by :meth:`Result.write` into an xarray Dataset."""
-    path = Path(path)
-    if not path.exists():
-        raise UserError("file not found", file=str(path))
-    try:
-        with h5py.File(path, "r") as f:
-            attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
-            times = f["time"][()]
-            data = {name: f[name][()] for name in f if name != "time"}
-            sets = {schema.dims(name)[0]: json.loads(f[name].attrs["names"])
-                    for name in ("node_sets", "element_sets") if name in f}
-    except OSError as exc:
-        raise UserError(f"not a fourdp result file ({exc})", file=str(path)) from None
+    with schema.open_record(path, "a fourdp result file") as f:
+        attrs = {k: (v.decode() if isinstance(v, bytes) else v) for k, v in f.attrs.items()}
+        times = f["time"][()]
+        data = {name: f[name][()] for name in f if name != "time"}
+        sets = {schema.dims(name)[0]: json.loads(f[name].attrs["names"])
+                for name in ("node_sets", "element_sets") if name in f}
     dim = data["reference_position"].shape[1]
     return _dataset(data, times, dim, attrs, sets)
 

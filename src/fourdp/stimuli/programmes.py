@@ -44,6 +44,34 @@ class TemperatureProgramme:
         except UserError as exc:
             raise table.error(key, exc.message) from None
 
+    @classmethod
+    def from_table(cls, table, instead: str) -> "TemperatureProgramme":
+        """A material table's programme: ``programme = [[t, T], ...]`` or, ``instead``,
+        ``"ramps"`` (``T_start`` and ``ramps = [...]``, see :meth:`from_ramps`) or
+        ``"ramp"`` (``T_start``, ``T_end`` in K and an optional ``ramp`` in s) — exactly
+        one of the two, errors naming the field."""
+        keys, usage = {"ramps": (("ramps",), "T_start with ramps = [...]"),
+                       "ramp": (("T_start", "T_end"),
+                                "T_start and T_end (K) with an optional ramp (s)")}[instead]
+        has_rows = "programme" in table
+        if has_rows == any(k in table for k in keys):
+            raise table.error(None, f"needs either programme = [[t, T], ...] or {usage}")
+        if has_rows:
+            return cls.from_rows(table)
+        T_start = table.number("T_start", positive=True)
+        if instead == "ramp":
+            return cls.ramp(T_start, table.number("T_end", positive=True),
+                            table.number("ramp", 1.0, positive=True))
+        ramps = table.raw("ramps")
+        if not isinstance(ramps, list) or not ramps or not all(isinstance(r, dict)
+                                                               for r in ramps):
+            raise table.error("ramps", "must be a list of { to, rate }, { to, duration } or "
+                              "{ hold } tables")
+        try:
+            return cls.from_ramps(T_start, ramps)
+        except UserError as exc:
+            raise table.error("ramps", exc.message) from None
+
     def T(self, t: float) -> float:
         return float(np.interp(t, self.times, self.temperatures))
 

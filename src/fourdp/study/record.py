@@ -250,14 +250,7 @@ def _write_case(g: h5py.Group, case: CaseRecord) -> None:
 
 def read(path: str | Path) -> StudyRecord:
     """Read a study record file back into memory."""
-    path = Path(path)
-    if not path.exists():
-        raise UserError("file not found", file=str(path))
-    try:
-        f = h5py.File(path, "r")
-    except OSError as exc:
-        raise UserError(f"cannot read as HDF5 ({exc})", file=str(path)) from None
-    with f:
+    with schema.open_record(path, "a fourdp study record") as f:
         if f.attrs.get("format") != FORMAT:
             raise UserError("not a fourdp study record (written by `studyctl run`)",
                             file=str(path))
