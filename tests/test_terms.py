@@ -142,9 +142,9 @@ def test_cylinder_tangent_in_3d_matches_finite_differences():
     assert R @ d == pytest.approx(dE, rel=1e-6)
 
 
-def test_self_contact_tangent_matches_finite_differences():
-    """The self-contact term's tangent equals the central difference of its residual on
-    an analytically curled strip that penetrates itself (pairs unchanged by the step)."""
+def self_penetrating_curl():
+    """A 60 × 2 mm strip's self-contact term (k = 5 N/mm) and a displacement that curls
+    it by 1.1 turns, its radius shrinking along it, so that it passes through itself."""
     mesh = fourdp.strip_mesh(60.0, [("a", 2.0)], nodes=(61, 5))
     model = fourdp.Model(mesh)
     model.set_subregion("a", fourdp.Material("a", E=1.0, nu=0.3))
@@ -154,7 +154,13 @@ def test_self_contact_tangent_matches_finite_differences():
     R0 = 60.0 / (2 * np.pi * 1.1)
     theta = X[:, 0] / R0
     r = R0 + X[:, 1] - 1.8 * X[:, 0] / 60.0
-    u = (np.column_stack([-r * np.sin(theta), -r * np.cos(theta)]) - X).ravel()
+    return term, (np.column_stack([-r * np.sin(theta), -r * np.cos(theta)]) - X).ravel()
+
+
+def test_self_contact_tangent_matches_finite_differences():
+    """The self-contact term's tangent equals the central difference of its residual on
+    an analytically curled strip that penetrates itself (pairs unchanged by the step)."""
+    term, u = self_penetrating_curl()
     R, i, j, v = term.evaluate(u, 0.0)
     assert np.count_nonzero(term.pairs(u)[0] >= 0) >= 5
     K = sp.coo_matrix((v, (i, j)), shape=(u.size,) * 2).toarray()
@@ -171,16 +177,7 @@ def test_newton_on_self_contact_converges_quadratically():
     self-contact (k = 5 N/mm): Newton on Π = ½s|u − u₀|² + ½kΣg² reaches |r| < 1e-11 N
     and, once the contact set is fixed, each residual is below 10·(previous)² (or at
     round-off) — the signature of an exact tangent (a wrong one converges linearly)."""
-    mesh = fourdp.strip_mesh(60.0, [("a", 2.0)], nodes=(61, 5))
-    model = fourdp.Model(mesh)
-    model.set_subregion("a", fourdp.Material("a", E=1.0, nu=0.3))
-    term = SelfContact(5.0, exclude=3.0, depth=1.0)
-    model.add_term(term)
-    X = mesh.X
-    R0 = 60.0 / (2 * np.pi * 1.1)
-    theta = X[:, 0] / R0
-    r = R0 + X[:, 1] - 1.8 * X[:, 0] / 60.0
-    u0 = (np.column_stack([-r * np.sin(theta), -r * np.cos(theta)]) - X).ravel()
+    term, u0 = self_penetrating_curl()
     u = u0.copy()
     norms = []
     for _ in range(20):

@@ -81,6 +81,18 @@ def test_rigid_spin_has_zero_strain_rate(element):
     assert np.abs(model.strain_rate(F, v_stretch)).max() > 1e-2
 
 
+def turned_bilayer(angle: float) -> fourdp.Model:
+    """The 20 mm TPU/gel bilayer (quad9) meshed turned by ``angle`` (rad), its gel's
+    print direction turned with it; no support."""
+    mesh = fourdp.strip_mesh(20.0, [("tpu", 1.0), ("gel", 1.0)], nodes=(11, 5),
+                             element="quad9")
+    model = fourdp.Model(mesh.with_coordinates(mesh.X @ rotation(angle).T))
+    model.set_subregion("tpu", fourdp.Material("tpu", E=12.0, nu=0.3))
+    model.set_subregion("gel", RampStrain("gel", [0.08, 0.02, 0.0], 1.0, E=0.3, nu=0.45,
+                                          viscosity=0.01, orientation_deg=np.degrees(angle)))
+    return model
+
+
 def test_free_strip_printed_in_two_orientations():
     """The same free bilayer meshed along x, and meshed turned by 35° with its gel's print
     direction turned by 35° too, deforms into the same shape (after a rigid fit) under a
@@ -89,14 +101,8 @@ def test_free_strip_printed_in_two_orientations():
     theta = np.radians(35.0)
     shapes = []
     for angle in (0.0, theta):
-        mesh = fourdp.strip_mesh(20.0, [("tpu", 1.0), ("gel", 1.0)], nodes=(11, 5),
-                                 element="quad9")
-        mesh = mesh.with_coordinates(mesh.X @ rotation(angle).T)
-        model = fourdp.Model(mesh)
-        model.set_subregion("tpu", fourdp.Material("tpu", E=12.0, nu=0.3))
-        model.set_subregion("gel", RampStrain("gel", [0.08, 0.02, 0.0], 1.0, E=0.3, nu=0.45,
-                                              viscosity=0.01,
-                                              orientation_deg=np.degrees(angle)))
+        model = turned_bilayer(angle)
+        mesh = model.mesh
         a = int(mesh.node_set("left_bottom")[0])
         b = int(mesh.node_set("right_bottom")[0])
         model.fix([a], [0, 1])
@@ -121,14 +127,7 @@ def test_free_strip_automatic_support_is_frame_indifferent():
     theta = np.radians(35.0)
     shapes = []
     for angle in (0.0, theta):
-        mesh = fourdp.strip_mesh(20.0, [("tpu", 1.0), ("gel", 1.0)], nodes=(11, 5),
-                                 element="quad9")
-        mesh = mesh.with_coordinates(mesh.X @ rotation(angle).T)
-        model = fourdp.Model(mesh)
-        model.set_subregion("tpu", fourdp.Material("tpu", E=12.0, nu=0.3))
-        model.set_subregion("gel", RampStrain("gel", [0.08, 0.02, 0.0], 1.0, E=0.3, nu=0.45,
-                                              viscosity=0.01,
-                                              orientation_deg=np.degrees(angle)))
+        model = turned_bilayer(angle)
         result = model.simulate([0.0, 1.0], fourdp.SolverOptions(rtol=1e-6, atol=1e-10))
         shapes.append(result.final)
     assert shape_difference(shapes[0], shapes[1]) < 1e-7
