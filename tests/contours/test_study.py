@@ -12,8 +12,11 @@ import numpy as np
 import pytest
 
 from fourdp.contours import descriptors, strip_line, turning_angle
-from fourdp.contours.study import (StateData, bilayer_curvature, calibrate, load_study,
-                                   polynomial_reference, read_states, warm_start, Simulator)
+from fourdp.contours.calibrate import bilayer_curvature, calibrate, warm_start
+from fourdp.contours.measured import StateData, read_states
+from fourdp.contours.reference import polynomial_reference
+from fourdp.contours.simulator import Simulator
+from fourdp.contours.studyfile import load_study
 from fourdp.design.paths import with_values
 from fourdp.errors import UserError
 from fourdp.modelfile import build_model
@@ -138,7 +141,7 @@ def test_strip_lines_of_a_built_model(spec):
 
 
 def test_the_touching_ring_is_flagged(dataset):
-    from fourdp.contours.study import _ends_meet
+    from fourdp.contours.predict import ends_meet as _ends_meet
     states = {sd.state.name: sd for sd in read_states(TRAIN[:1], 1.0)}
     assert _ends_meet(states["c_20C"].points, 1.0)       # the 1:1 ring at 20 °C
     assert not _ends_meet(states["c_30C"].points, 1.0)

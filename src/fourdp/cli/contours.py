@@ -36,8 +36,10 @@ def contours_command() -> None:
 def study_command(files: tuple[str, ...], summary: bool, max_nfev: int | None,
                   nodes: str | None, as_json: bool) -> None:
     """Calibrate on the study's train contours, predict its test contours."""
-    from ..contours.study import (live_line, load_study, outcome_json, run_study,
-                                  shapes_figure, summary_markdown, table_markdown, to_json)
+    from ..contours.report import (live_line, outcome_json, shapes_figure, summary_markdown,
+                                   table_markdown, to_json)
+    from ..contours.study import run_study
+    from ..contours.studyfile import load_study
     if summary:
         if not files:
             raise UserError("give the study results to summarise (JSON files)",

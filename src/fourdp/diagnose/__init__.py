@@ -16,8 +16,8 @@ points), :mod:`.residuals` (simulate at the frames, noise, location), :mod:`.can
 fitted with the FE in the loop), :mod:`.ranking` (information criteria, held-out
 check, combinations, discretisation), :mod:`.diagnosis` (the workflow), :mod:`.report`
 (Markdown and PNG), :mod:`.synthetic` (recordings from a model, and the concealed-effect
-cases the tests and ``bench/diagnose.py`` share), :mod:`.contour` (diagnosis on traced
-contours: one photo, no marker identity). The ``studyctl diagnose`` command is
+cases the tests and ``bench/diagnose.py`` share), :mod:`.contour` (a sub-package: diagnosis
+on traced contours, one photo, no marker identity). The ``studyctl diagnose`` command is
 :mod:`fourdp.cli.diagnose`. Candidate physics are plugins
 (``fourdp_register_candidates``; the built-ins are in ``plugins/candidates.py``).
 """
