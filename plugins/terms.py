@@ -1,6 +1,6 @@
 """Built-in physics terms (``[[terms]]`` in a model file): springs, a compliant rigid
-jaw, a buoyancy body force, frictionless contact with rigid obstacles (plane, circle /
-cylinder) and 2D self-contact.
+jaw, a buoyancy body force, contact with rigid obstacles (plane, circle / cylinder),
+frictionless or with Coulomb friction, and 2D self-contact.
 
     [[terms]]
     kind = "springs"            # a compliant clamp: nodes tied to their place by springs
@@ -25,16 +25,19 @@ cylinder) and 2D self-contact.
     g = [0.0, -9810.0]          # mm/s², the gravity the fluid feels (the buoyancy is −ρ_f g)
 
     [[terms]]
-    kind = "rigid_plane"        # a frictionless rigid floor/wall, penalty contact
+    kind = "rigid_plane"        # a rigid floor/wall, penalty contact
     point = [0.0, -5.0]         # mm, a point of the plane
     normal = [0.0, 1.0]         # pointing into the allowed side
     stiffness = 100.0           # N/mm per node in contact
+    # friction = 0.3            # Coulomb μ, optional (default 0: frictionless); a node
+                                # sticks until its tangential force reaches μ × normal
+    # tangential_stiffness = 100.0  # N/mm per node: the stick spring (default stiffness)
     # foundation = 50.0         # N/mm³, instead of stiffness (2D): an elastic floor, its
                                 # pressure k_f × depth integrated along the boundary
                                 # edges that face it
 
     [[terms]]
-    kind = "rigid_circle"       # a frictionless rigid disc (2D) / cylinder (3D)
+    kind = "rigid_circle"       # a rigid disc (2D) / cylinder (3D); friction as above
     center = [20.0, -8.0]       # mm
     radius = 6.0                # mm
     axis = [0.0, 0.0, 1.0]      # 3D only: the cylinder's axis (default z)
@@ -46,8 +49,10 @@ cylinder) and 2D self-contact.
     exclude = 6.0               # mm, optional: as-printed neighbours that never touch
     depth = 2.0                 # mm, optional: deepest penetration still seen as contact
 
-The jaw and the buoyancy are linear in u (a constant tangent). Every contact term is a penalty: the penetration left is force / stiffness, so pick the
-stiffness from the force expected and the penetration allowed.
+The jaw and the buoyancy are linear in u (a constant tangent). Every contact term is a
+penalty: the penetration left is force / stiffness, so pick the stiffness from the force
+expected and the penetration allowed; with friction, the tangential slip while sticking
+is force / tangential_stiffness the same way.
 """
 
 from __future__ import annotations
@@ -57,8 +62,9 @@ import numpy as np
 import fourdp
 from fourdp.errors import UserError
 from fourdp.fe.contact import (bodies, boundary_edges, boundary_node_segments,
-                               boundary_segments, cylinder_gap, node_obstacle,
-                               node_segment_pairs, node_segment_penalty, plane_gap)
+                               boundary_segments, cylinder_gap, friction_return,
+                               node_friction, node_obstacle, node_segment_pairs,
+                               node_segment_penalty, plane_gap)
 from fourdp.fe.terms import Term
 
 
@@ -312,81 +318,164 @@ class Buoyancy(Term):
 
 
 class _Obstacle(Term):
-    """A frictionless rigid obstacle, penalty contact on the listed nodes (default all).
+    """A rigid obstacle, penalty contact on the listed nodes (default all), frictionless
+    or with Coulomb friction.
 
     Subclasses give the signed distance of points from the obstacle (``_gap``: gaps,
     unit normals into the free side, gap Hessians); each node with gap g ≤ 0 feels the
     force k·|g| along the normal (the gradient of ½ k g²). The penetration left is of the
     order of force / k. ``k`` is one number, or one per listed node (``self.k``).
+
+    ``friction`` = μ > 0 adds Coulomb friction (:func:`fourdp.fe.contact.node_friction`):
+    a node in contact sticks to where it touched down, held by a tangential spring of
+    ``tangential_stiffness`` k_t (N/mm per node, default k), until the spring's force
+    reaches μ × its normal force; then it slips with the force μ p. Each accepted step
+    moves the stick points (``commit``) and adds the slip's dissipation; ``history``
+    keeps, per step, the friction and normal force on the part, the nodes sticking and
+    slipping and the energy dissipated so far (N·mm).
     """
 
-    def __init__(self, stiffness, nodes=None):
+    def __init__(self, stiffness, nodes=None, friction=0.0, tangential_stiffness=None):
         if stiffness <= 0:
             raise UserError(f"stiffness must be > 0, got {stiffness:g}")
+        if friction < 0:
+            raise UserError(f"friction must be >= 0, got {friction:g}")
+        if tangential_stiffness is not None and tangential_stiffness <= 0:
+            raise UserError(f"tangential_stiffness must be > 0, got {tangential_stiffness:g}")
         self.stiffness = float(stiffness)
         self.nodes = None if nodes is None else np.asarray(nodes, np.int64)
+        self.mu = float(friction)
+        self.k_t = float(stiffness if tangential_stiffness is None else tangential_stiffness)
+
+    @staticmethod
+    def friction_of(table) -> dict:
+        """The friction fields of an obstacle's ``[[terms]]`` table."""
+        return dict(friction=table.number("friction", 0.0, nonnegative=True),
+                    tangential_stiffness=table.number("tangential_stiffness", None,
+                                                      positive=True))
+
+    @property
+    def has_history(self) -> bool:
+        return self.mu > 0
 
     def setup(self, model):
         super().setup(model)
         self.nodes = np.arange(model.mesh.n_nodes) if self.nodes is None else self.nodes
         self.body = bodies(model.mesh)
         self.k = self.stiffness
+        self.restart()
+
+    def restart(self):
+        self.stick = self.X[self.nodes].copy()       # where each node stuck (mm)
+        self.dissipated = 0.0                        # N·mm
+        self.history: list[dict] = []
 
     def _gap(self, x):
         raise NotImplementedError
 
+    def _positions(self, u):
+        return self.X[self.nodes] + u.reshape(-1, self.dim)[self.nodes]
+
     def gaps(self, u):
         """Signed distance (mm) of every listed node from the obstacle (< 0: inside)."""
-        return self._gap(self.X[self.nodes] + u.reshape(-1, self.dim)[self.nodes])[0]
+        return self._gap(self._positions(u))[0]
 
     def node_gaps(self, u):
         return self.nodes, self.gaps(u)
 
+    def _friction(self, u):
+        """(nodes in contact, their tangential forces on the part, tangents, slipping)."""
+        x = self._positions(u)
+        g, n, H = self._gap(x)
+        on = g <= 0
+        f_t, K, slip = node_friction(g[on], n[on], H[on], x[on] - self.stick[on], self.k,
+                                     self.k_t, self.mu)
+        return self.nodes[on], f_t, K, slip
+
     def evaluate(self, u, t):
-        x = self.X[self.nodes] + u.reshape(-1, self.dim)[self.nodes]
+        x = self._positions(u)
         g, n, H = self._gap(x)
         if np.ndim(self.k) == 0:
-            return node_obstacle(self.nodes, g, n, H, self.k, u.size)
-        # one stiffness per node: the unit-stiffness penalty, scaled node by node
-        on = g <= 0
-        R, rows, cols, vals = node_obstacle(self.nodes[on], g[on], n[on], H[on], 1.0, u.size)
-        k = self.k[on]
-        R.reshape(-1, self.dim)[self.nodes[on]] *= k[:, None]
-        return R, rows, cols, vals * np.repeat(k, self.dim * self.dim)
+            R, rows, cols, vals = node_obstacle(self.nodes, g, n, H, self.k, u.size)
+        else:
+            # one stiffness per node: the unit-stiffness penalty, scaled node by node
+            on = g <= 0
+            R, rows, cols, vals = node_obstacle(self.nodes[on], g[on], n[on], H[on], 1.0,
+                                                u.size)
+            k = self.k[on]
+            R.reshape(-1, self.dim)[self.nodes[on]] *= k[:, None]
+            vals = vals * np.repeat(k, self.dim * self.dim)
+        if self.mu == 0:
+            return R, rows, cols, vals
+        nodes, f_t, K, _ = self._friction(u)
+        R.reshape(-1, self.dim)[nodes] -= f_t
+        dofs = nodes[:, None] * self.dim + np.arange(self.dim)[None]
+        return (R, np.concatenate([rows, np.repeat(dofs, self.dim, axis=1).ravel()]),
+                np.concatenate([cols, np.tile(dofs, (1, self.dim)).ravel()]),
+                np.concatenate([vals, K.ravel()]))
+
+    def commit(self, u, t):
+        x = self._positions(u)
+        g, n, H = self._gap(x)
+        nodes, f_t, _, slip = self._friction(u)
+        self.stick, slid = friction_return(g, n, H, x, self.stick, self.k, self.k_t, self.mu)
+        self.dissipated += float(np.sum(self.mu * self.k * np.maximum(-g, 0.0) * slid))
+        self.history.append(dict(
+            time=float(t), friction_force=f_t.sum(axis=0),
+            normal_force=float(self.k * np.maximum(-g, 0.0).sum()),
+            sticking=nodes[~slip], slipping=nodes[slip], dissipated=self.dissipated))
 
     def energy(self, u, t):
         g = np.minimum(self.gaps(u), 0.0)
         return 0.5 * float(np.sum(self.k * g * g))
 
     def couplings(self):
-        return self.nodes[:, None]          # a node's gap depends on its own position
+        # a node's gap depends on its own position; friction's slip tangent is
+        # unsymmetric, so a model with friction keeps the sparse path
+        return None if self.mu > 0 else self.nodes[:, None]
 
     def contact(self, u, t=0.0) -> dict:
         """What the obstacle feels at displacement u: ``force`` (N, the sum of the contact
         forces on the part, so the obstacle carries −force), the same per body
         (``body_forces`` (nbodies, dim)), the ``nodes`` in contact, their ``gaps`` (mm)
-        and ``positions``."""
+        and ``positions``; with friction also the ``friction_force`` (N, part of
+        ``force``) and the nodes ``sticking`` and ``slipping`` at the last accepted step
+        (before the first: against the as-printed stick points)."""
         f = -self.evaluate(u, t)[0].reshape(-1, self.dim)
         g = self.gaps(u)
         touching = self.nodes[g < 0]
         per_body = np.zeros((self.body.max() + 1, self.dim))
         np.add.at(per_body, self.body, f)
-        return dict(force=f.sum(axis=0), body_forces=per_body, nodes=touching, gaps=g[g < 0],
-                    positions=self.X[touching] + u.reshape(-1, self.dim)[touching])
+        out = dict(force=f.sum(axis=0), body_forces=per_body, nodes=touching, gaps=g[g < 0],
+                   positions=self.X[touching] + u.reshape(-1, self.dim)[touching])
+        if self.mu > 0:
+            nodes, f_t, _, slip = self._friction(u)
+            state = self.history[-1] if self.history else dict(sticking=nodes[~slip],
+                                                                slipping=nodes[slip])
+            out.update(friction_force=f_t.sum(axis=0), sticking=state["sticking"],
+                       slipping=state["slipping"])
+        return out
 
     def summary(self, u, t):
         """The contact force (N) on the part and on the obstacle, nodes in contact and
-        the deepest penetration (mm) — for the run summary."""
+        the deepest penetration (mm) — for the run summary; with friction its force, the
+        nodes sticking and slipping and the energy dissipated (N·mm = mJ)."""
         c = self.contact(u, t)
-        return {"force_on_part_N": c["force"].tolist(),
-                "force_on_obstacle_N": (-c["force"]).tolist(),
-                "nodes_in_contact": int(c["nodes"].size),
-                "max_penetration_mm": float(-c["gaps"].min()) if c["gaps"].size else 0.0}
+        out = {"force_on_part_N": c["force"].tolist(),
+               "force_on_obstacle_N": (-c["force"]).tolist(),
+               "nodes_in_contact": int(c["nodes"].size),
+               "max_penetration_mm": float(-c["gaps"].min()) if c["gaps"].size else 0.0}
+        if self.mu > 0:
+            out.update(friction_force_N=c["friction_force"].tolist(),
+                       nodes_sticking=int(c["sticking"].size),
+                       nodes_slipping=int(c["slipping"].size),
+                       dissipated_mJ=self.dissipated)
+        return out
 
 
 class RigidPlane(_Obstacle):
-    """A frictionless rigid half-space {x : (x − p)·n ≥ 0}: gap g = (X + u − p)·n,
-    tangent k n nᵀ.
+    """A rigid half-space {x : (x − p)·n ≥ 0}: gap g = (X + u − p)·n, tangent k n nᵀ;
+    frictionless or with Coulomb friction (``friction``, :class:`_Obstacle`).
 
     ``foundation`` = k_f (N/mm³, 2D) instead of ``stiffness``: an elastic floor (a
     Winkler foundation), whose pressure k_f·δ (δ the depth below the plane) acts on the
@@ -413,16 +502,25 @@ class RigidPlane(_Obstacle):
             raise table.error("nodes", "is for stiffness; a foundation acts on the whole "
                               "boundary facing the floor")
         nodes = select_nodes(table, "nodes") if "nodes" in table else None
+        friction = cls.friction_of(table)
+        if k_f is not None and friction["friction"] > 0:
+            raise table.error("friction", "is for stiffness (nodal contact); a foundation "
+                              "floor is frictionless")
         table.finish()
-        return cls(point, normal, k, nodes, foundation=k_f)
+        return cls(point, normal, k, nodes, foundation=k_f, **friction)
 
-    def __init__(self, point, normal, stiffness=None, nodes=None, foundation=None):
+    def __init__(self, point, normal, stiffness=None, nodes=None, foundation=None,
+                 friction=0.0, tangential_stiffness=None):
         if (stiffness is None) == (foundation is None):
             raise UserError("rigid_plane needs stiffness (N/mm per node) or foundation "
                             "(N/mm³), one of them")
         if foundation is not None and foundation <= 0:
             raise UserError(f"foundation must be > 0, got {foundation:g}")
-        super().__init__(1.0 if stiffness is None else stiffness, nodes)
+        if foundation is not None and friction > 0:
+            raise UserError("rigid_plane: friction needs stiffness (nodal contact); a "
+                            "foundation floor is frictionless")
+        super().__init__(1.0 if stiffness is None else stiffness, nodes, friction,
+                         tangential_stiffness)
         self.foundation = None if foundation is None else float(foundation)
         n = np.asarray(normal, float)
         self.normal = n / np.linalg.norm(n)
@@ -581,9 +679,9 @@ def foundation_energy(xe: np.ndarray, point, normal, modulus: float):
 
 
 class RigidCylinder(_Obstacle):
-    """A frictionless rigid disc (2D) or cylinder about a unit axis (3D, default z: across
-    the width), the object a gripper closes on: gap g = ρ − r, ρ the distance from the
-    axis; tangent k (n nᵀ + g (P − n nᵀ)/ρ)."""
+    """A rigid disc (2D) or cylinder about a unit axis (3D, default z: across the width),
+    the object a gripper closes on: gap g = ρ − r, ρ the distance from the axis; tangent
+    k (n nᵀ + g (P − n nᵀ)/ρ); frictionless or with Coulomb friction (``friction``)."""
 
     kind = "rigid_circle"
 
@@ -596,13 +694,15 @@ class RigidCylinder(_Obstacle):
         if axis is not None and not np.any(axis):
             raise table.error("axis", "must not be the zero vector")
         nodes = select_nodes(table, "nodes") if "nodes" in table else None
+        friction = cls.friction_of(table)
         table.finish()
-        return cls(center, radius, k, axis, nodes)
+        return cls(center, radius, k, axis, nodes, **friction)
 
-    def __init__(self, center, radius, stiffness, axis=None, nodes=None):
+    def __init__(self, center, radius, stiffness, axis=None, nodes=None, friction=0.0,
+                 tangential_stiffness=None):
         if radius <= 0:
             raise UserError(f"radius must be > 0, got {radius:g}")
-        super().__init__(stiffness, nodes)
+        super().__init__(stiffness, nodes, friction, tangential_stiffness)
         self.center = np.asarray(center, float)
         self.radius = float(radius)
         self.axis = None if axis is None else np.asarray(axis, float) / np.linalg.norm(axis)

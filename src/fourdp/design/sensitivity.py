@@ -195,6 +195,9 @@ def simulate_with_sensitivities(model_at: Callable[[np.ndarray], object], x, tim
         raise UserError("sensitivities need integrator = \"implicit\"")
     h = perturbation_steps(x, typical)
     model = model_at(x) if model is None else model
+    if any(term.has_history for term in model.terms):
+        raise UserError("direct sensitivities assume a residual without history; a term "
+                        "with friction has one: use a derivative-free optimiser")
     pairs = []
     for k in range(x.size):
         e = np.zeros_like(x)

@@ -1,4 +1,4 @@
-"""Frictionless contact: the geometry of gaps, their penalty forces and tangents.
+"""Contact: the geometry of gaps, their penalty forces and tangents, and Coulomb friction.
 
 Two kinds of gap, each with a penalty energy ½ k ⟨−g⟩² (k in N/mm per node, ⟨·⟩ the
 positive part), so the force on a node is k·(penetration) along the contact normal and
@@ -23,6 +23,17 @@ quadratically once the set of nodes in contact settles):
 
 Forces obey action–reaction: g is invariant to translating all three nodes, so the force
 on the node is minus the sum on the segment's two nodes.
+
+``node_friction`` / ``friction_return``
+    Coulomb friction at a node against a rigid obstacle, regularised by a tangential
+    penalty (Wriggers, *Computational Contact Mechanics*, §5.2): the node is tied to its
+    stick point ξ by a tangential spring k_t, f_t = −k_t e_t with e_t the tangential part
+    of x − ξ, as long as |f_t| ≤ μ p (p = k·penetration, the normal force); beyond, it
+    slips, f_t = −μ p e_t/|e_t|. The stick point is the history: it moves only when a
+    step is accepted (``friction_return``, the return map: ξ follows the node so that the
+    elastic stretch is μp/k_t), and each slip dissipates μ p × its length. The tangent is
+    the exact derivative of the force at fixed ξ — unsymmetric in slip (the friction
+    force follows the normal force: −μ k ŝ nᵀ).
 """
 
 from __future__ import annotations
@@ -78,6 +89,52 @@ def node_obstacle(nodes: np.ndarray, g: np.ndarray, n: np.ndarray, H: np.ndarray
     cols = np.tile(dofs, (1, dim)).ravel()
     block = stiffness * (na[:, :, None] * na[:, None, :] + ga[:, None, None] * Ha)
     return R, rows, cols, block.ravel()
+
+
+# --- Coulomb friction against a rigid obstacle -----------------------------------------
+
+def _tangential(g, n, H, e):
+    """e_t = (I − n nᵀ) e and ∂e_t/∂x (m, d, d) for nodes with gaps g, unit normals n =
+    ∇g and gap Hessians H = ∇²g, at e = x − ξ (the stick point ξ held fixed)."""
+    en = np.einsum("md,md->m", n, e)
+    e_t = e - en[:, None] * n
+    He = np.einsum("mij,mj->mi", H, e)
+    P = np.eye(n.shape[1])[None] - n[:, :, None] * n[:, None, :]
+    return e_t, P - n[:, :, None] * He[:, None, :] - en[:, None, None] * H
+
+
+def node_friction(g, n, H, e, k: float, k_t: float, mu: float):
+    """Friction at nodes in contact (g ≤ 0): the tangential force on the part f_t (m, d),
+    the tangent ∂(−f_t)/∂x (m, d, d) and which nodes slip (m,), at e = x − ξ."""
+    p = k * np.maximum(-g, 0.0)
+    e_t, De = _tangential(g, n, H, e)
+    stretch = np.linalg.norm(e_t, axis=1)
+    slip = k_t * stretch > mu * p
+    f_t = -k_t * e_t
+    K = k_t * De
+    if slip.any():
+        s = e_t[slip] / stretch[slip, None]
+        f_t[slip] = -(mu * p[slip])[:, None] * s
+        across = np.eye(n.shape[1])[None] - s[:, :, None] * s[:, None, :]
+        K[slip] = (-mu * k * s[:, :, None] * n[slip][:, None, :]
+                   + (mu * p[slip] / stretch[slip])[:, None, None] * (across @ De[slip]))
+    return f_t, K, slip
+
+
+def friction_return(g, n, H, x, xi, k: float, k_t: float, mu: float):
+    """The stick points after an accepted step, and the slip length of each node (mm):
+    a sticking node keeps ξ, a slipping one drags it to e_t = μp/k_t behind, a node out
+    of contact (g > 0) takes its stick point where it is (it lands without stretch)."""
+    p = k * np.maximum(-g, 0.0)
+    e_t = _tangential(g, n, H, x - xi)[0]
+    stretch = np.linalg.norm(e_t, axis=1)
+    elastic = mu * p / k_t
+    slip = (stretch > elastic) & (g <= 0)
+    new = np.where((g > 0)[:, None], x, xi)
+    if slip.any():
+        keep = (elastic[slip] / stretch[slip])[:, None]
+        new[slip] = x[slip] - keep * e_t[slip]
+    return new, np.where(slip, stretch - elastic, 0.0)
 
 
 # --- the part's boundary ------------------------------------------------------------

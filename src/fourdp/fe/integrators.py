@@ -170,6 +170,9 @@ def integrate(model, times: np.ndarray, options, progress=None, observer=None,
     if times.ndim != 1 or times.size < 1 or np.any(np.diff(times) <= 0):
         raise UserError("output times must be a non-empty, increasing list")
     model.check()
+    history = [term for term in model.terms if term.has_history]
+    for term in history:
+        term.restart()
     if options.integrator == "implicit":
         if options.newton_start not in ("cubic", "predictor"):
             raise UserError(f"unknown newton_start {options.newton_start!r}; allowed: "
@@ -178,6 +181,10 @@ def integrate(model, times: np.ndarray, options, progress=None, observer=None,
     if observer is not None or schedule is not None:
         raise UserError(f"step observers and step schedules need integrator = \"implicit\", "
                         f"not {options.integrator!r}")
+    if history:
+        raise UserError(f"{history[0].kind or type(history[0]).__name__}: a term with a "
+                        "history (friction) needs integrator = \"implicit\" (the explicit "
+                        "integrator has no accepted steps to commit it at)")
     if options.integrator == "paper":
         return _paper(model, times, options, progress)
     raise UserError(f"unknown integrator {options.integrator!r}; allowed: implicit, paper")
@@ -712,7 +719,14 @@ def _implicit(model, times, opt, progress, observer=None, schedule=None):
         scale = atol * solver.L + opt.rtol * umax[0]
         # Newton stops well inside the step's error budget (quadratic convergence makes
         # the remaining error ~ the square of the last update)
-        sol = solver.solve_step(t + dt, dt, order, hist, tol=max(1e-10 * solver.L, 1e-3 * scale))
+        tol = max(1e-10 * solver.L, 1e-3 * scale)
+        sol = solver.solve_step(t + dt, dt, order, hist, tol=tol)
+        if sol is None and n_acc:
+            # a start extrapolated across a jump (a load applied at once) can lift a part
+            # held only by contact off its support, a singular tangent: retry from the
+            # last accepted state before cutting the step
+            hist["u_start"] = us[0]
+            sol = solver.solve_step(t + dt, dt, order, hist, tol=tol)
         if sol is None and schedule is not None:
             raise SolverError(f"Newton did not converge on the scheduled step at t = {t:.6g} s",
                               time=t)
@@ -762,6 +776,9 @@ def _implicit(model, times, opt, progress, observer=None, schedule=None):
         if observer is not None:
             observer(Step(solver, t_new, dt, dt_prev, order, u, lam_new, ts, us, n_acc,
                           range(first, out)))
+        for term in model.terms:
+            if term.has_history:
+                term.commit(u, t_new)
         u3, t3 = us[2], ts[2]
         umax = [kernels.max_abs(u) if n_acc == 0 else u_max, umax[0]]
         us = [u, us[0], us[1]]

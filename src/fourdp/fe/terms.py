@@ -36,6 +36,19 @@ class Term:
     def energy(self, u: np.ndarray, t: float) -> float:
         return 0.0
 
+    #: True when the term has a history (friction's stick points): the integrator then
+    #: calls :meth:`restart` when a run starts and :meth:`commit` after every accepted
+    #: step, and methods that assume a path-independent residual (the explicit ``paper``
+    #: integrator, direct sensitivities) refuse the model
+    has_history: ClassVar[bool] = False
+
+    def restart(self) -> None:
+        """A run starts from the as-printed state: forget an earlier run's history."""
+
+    def commit(self, u: np.ndarray, t: float) -> None:
+        """The step to time t converged at displacements u: update the history (Newton
+        iterates inside a step never change it, so a rejected step costs nothing)."""
+
     def couplings(self):
         """The groups of nodes whose dofs this term's tangent may couple, fixed for the
         run once set up: a sequence of node arrays (a 2D array row by row), each group's

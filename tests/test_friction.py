@@ -1,0 +1,244 @@
+"""Coulomb friction at rigid obstacles (issue 18, item 1), against closed forms.
+
+The law (fourdp.fe.contact.node_friction, a tangential penalty k_t with a Coulomb limit
+μp and a return map at accepted steps) is checked three ways:
+
+* a block pressed onto a plane by N and dragged along it (2D and 3D, along a slanted
+  direction in 3D): the friction force follows an elastic–perfectly-plastic spring, the
+  Prandtl element with stiffness n·k_t and limit μN (computed here as a force increment
+  clipped at ±μp per node — another form of the same law than the code's stick points),
+  every node sticks below μp and slips above, and one slip cycle D → −D → D dissipates
+  4 μN (D − μp/k_t), the area of the parallelogram it draws (to round-off: the law is
+  rate-independent and the steps land on the turning points);
+* a cantilever pressed onto a plane at its tip and then pulled along its axis: pressed,
+  its tip slides outwards (bending shortens it less than the press moves it), so the
+  friction holds it back with −μN; pulled, the tip sticks while the friction force turns
+  from −μN to +μN and slips again — after the pull 2μN·c. N = 3E'I d/L³ (Euler–Bernoulli
+  cantilever of tip deflection d, plane strain E' = E/(1 − ν²)); c, the tip's compliance
+  along the plane, is the bar's L/(E'A), plus the rotation of the propped end under the
+  moment F h/2 of a force on the bottom fibre (θ = M L/(4E'I), moving the fibre θ h/2:
+  ¾ L/(E'A)), plus the stick spring 1/k_t — c = 7/4 L/(E'A) + 1/k_t. 2D FE and beam
+  theory differ by shear and the clamp's end effect, ~h/L, so 5% is asked;
+* the tangent against central differences of the residual, sticking and slipping nodes,
+  plane and cylinder, 2D and 3D.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+import scipy.sparse as sp
+
+import fourdp
+from fourdp.errors import UserError
+from fourdp.fe.constraints import History
+from fourdp.modelfile import load_model
+from fourdp_plugins.terms import RigidCylinder, RigidPlane
+
+MU, K_N, K_T = 0.3, 1.0e3, 230.0     # k_t: no stick–slip switch falls on a step
+
+
+def dragged_block(dim: int, N: float, path: list[float], direction=None):
+    """A stiff block on the plane y = 0, pressed by N (N) on its top and moved as a
+    whole along ``direction`` (in x–z) by the piecewise-linear ``path`` (mm at t = 0, 1,
+    2, …); y is free, so the block rests on the friction term's normal penalty."""
+    if dim == 2:
+        mesh = fourdp.strip_mesh(10.0, [("b", 5.0)], nodes=(2, 2), element="quad4")
+    else:
+        mesh = fourdp.strip_mesh(10.0, [("b", 5.0)], nodes=(2, 2, 2), element="hex8",
+                                 width=10.0)
+    model = fourdp.Model(mesh)
+    model.set_subregion("b", fourdp.Material("b", E=100.0, nu=0.3))
+    top = mesh.node_set("top")
+    force = np.zeros(dim)
+    force[1] = -N / top.size
+    model.add_nodal_force(top, force)
+    direction = np.array([1.0, 0.0, 0.0][:dim] if direction is None else direction)
+    times = np.arange(len(path), dtype=float)
+    for axis in (0, 2)[: dim - 1]:
+        if direction[axis]:
+            model.prescribe(np.arange(mesh.n_nodes), axis,
+                            History(times, direction[axis] * np.asarray(path, float)))
+        else:
+            model.fix(np.arange(mesh.n_nodes), [axis])
+    plane = RigidPlane([0.0] * dim, [0.0, 1.0, 0.0][:dim], K_N, friction=MU,
+                       tangential_stiffness=K_T)
+    model.add_term(plane)
+    return model, plane, mesh.node_set("bottom").size
+
+
+def prandtl(path_values: np.ndarray, k: float, limit: float) -> np.ndarray:
+    """Force of a spring k in series with a Coulomb slider of limit ``limit`` under the
+    displacements ``path_values`` (the force the slider passes to the ground)."""
+    f, out = 0.0, []
+    for a, b in zip(np.r_[0.0, path_values[:-1]], path_values):
+        f = float(np.clip(f + k * (b - a), -limit, limit))
+        out.append(f)
+    return np.array(out)
+
+
+@pytest.mark.parametrize("dim, direction", [(2, None), (3, [np.cos(0.5), 0.0, np.sin(0.5)])])
+def test_a_dragged_block_sticks_then_slips_with_mu_N(dim, direction):
+    N, D = 10.0, 0.05
+    model, plane, nb = dragged_block(dim, N, [0.0, D, -D, D], direction)
+    schedule = np.linspace(0.0, 3.0, 121)[1:]                 # lands on t = 1, 2, 3
+    model.simulate(np.array([0.0, 3.0]), fourdp.SolverOptions(rtol=1e-8, atol=1e-12),
+                   schedule=schedule)
+    h = plane.history
+    assert [e["time"] for e in h] == pytest.approx(list(schedule))
+    shift = np.interp([e["time"] for e in h], [0, 1, 2, 3], [0.0, D, -D, D])
+    p = N / nb
+    expected = -nb * prandtl(shift, K_T, MU * p)                # on the part, along the path
+    d = np.asarray(direction if direction is not None else [1.0, 0.0])
+    along = np.array([e["friction_force"] @ d for e in h])
+    assert along == pytest.approx(expected, abs=1e-9 * MU * N)
+    across = [np.linalg.norm(e["friction_force"] - (e["friction_force"] @ d) * d) for e in h]
+    assert max(across) < 1e-9 * MU * N                         # it opposes the motion
+    assert [e["normal_force"] for e in h] == pytest.approx([N] * len(h), rel=1e-9)
+    for e, f in zip(h, expected):                              # stick below μp, slip at it
+        slipping = abs(abs(f) / nb - MU * p) < 1e-12 * MU * p
+        assert e["slipping"].size == (nb if slipping else 0)
+    assert h[0]["slipping"].size == 0 and h[-1]["slipping"].size == nb
+    # one cycle D → −D → D (t = 1 → 3) dissipates the parallelogram's area
+    loop = plane.history[-1]["dissipated"] - plane.history[39]["dissipated"]
+    assert plane.history[39]["time"] == pytest.approx(1.0)
+    assert loop == pytest.approx(4 * MU * N * (D - MU * p / K_T), rel=1e-9)
+    # and the work the drag did over the cycle (trapezoids of force × shift) is that area
+    work = -np.trapezoid(along[39:], shift[39:])
+    assert work == pytest.approx(loop, rel=0.02)
+
+
+def test_a_cantilever_pressed_onto_a_plane_slips_at_mu_N():
+    L, h, E, nu, d = 20.0, 1.0, 1000.0, 0.3, 0.5
+    mesh = fourdp.strip_mesh(L, [("s", h)], nodes=(81, 5))
+    model = fourdp.Model(mesh)
+    model.set_subregion("s", fourdp.Material("s", E=E, nu=nu))
+    Ep = E / (1 - nu ** 2)
+    N = 3 * Ep * h ** 3 / 12 * d / L ** 3                     # N: the pressed tip's force
+    s_star = MU * N * (1.75 * L / (Ep * h) + 1 / K_T)         # mm of pull: −μN → 0
+    left = mesh.node_set("left")
+    model.prescribe(left, 1, History(np.array([0.0, 1.0]), np.array([0.0, -d])))
+    model.prescribe(left, 0, History(np.array([0.0, 1.0, 2.0]),
+                                     np.array([0.0, 0.0, -4 * s_star])))
+    tip = mesh.node_set("right_bottom")
+    plane = RigidPlane([0.0, 0.0], [0.0, 1.0], 1e3, nodes=tip, friction=MU,
+                       tangential_stiffness=K_T)
+    model.add_term(plane)
+    schedule = np.r_[np.linspace(0.0, 1.0, 11)[1:], np.linspace(1.0, 2.0, 301)[1:]]
+    model.simulate(np.array([0.0, 2.0]), fourdp.SolverOptions(rtol=1e-8, atol=1e-12),
+                   schedule=schedule)
+    pressed = plane.history[9]
+    assert pressed["time"] == pytest.approx(1.0)
+    assert pressed["normal_force"] == pytest.approx(N, rel=0.05)   # beam theory's tip force
+    assert pressed["slipping"].size == 1                           # sliding outwards …
+    assert pressed["friction_force"][0] == pytest.approx(-MU * pressed["normal_force"],
+                                                         rel=1e-9)
+    pulls = [e for e in plane.history if e["time"] > 1.0]
+    first = next(k for k, e in enumerate(pulls) if e["slipping"].size)
+    s_slip = 4 * s_star * (pulls[first]["time"] - 1.0)
+    assert s_slip == pytest.approx(2 * s_star, rel=0.05)           # … then held, then back
+    assert all(e["slipping"].size == 0 for e in pulls[:first])
+    for e in pulls[first:]:                                   # sliding: exactly μ × normal
+        assert np.linalg.norm(e["friction_force"]) == pytest.approx(MU * e["normal_force"],
+                                                                    rel=1e-9)
+        assert e["friction_force"][0] > 0                     # against the pull (−x)
+
+
+def _obstacle(kind: str, dim: int):
+    if kind == "plane":
+        return RigidPlane([0.0] * dim, ([0.3, 1.0, -0.2])[:dim], K_N, friction=MU,
+                          tangential_stiffness=K_T)
+    center = np.array([5.0, -20.0, 0.0][:dim])
+    axis = None if dim == 2 else [0.1, 0.0, 1.0]
+    return RigidCylinder(center, 20.05, K_N, axis=axis, friction=MU, tangential_stiffness=K_T)
+
+
+@pytest.mark.parametrize("kind", ["plane", "cylinder"])
+@pytest.mark.parametrize("dim", [2, 3])
+def test_the_friction_tangent_matches_finite_differences(kind, dim):
+    """Nodes pressed 0.02–0.05 mm into the obstacle, their stick points set so that some
+    stick and some slip (none near the limit): K d equals the central difference of the
+    residual, with the stick points held."""
+    if dim == 2:
+        mesh = fourdp.strip_mesh(10.0, [("b", 1.0)], nodes=(6, 2), element="quad4")
+    else:
+        mesh = fourdp.strip_mesh(10.0, [("b", 1.0)], nodes=(6, 2, 2), element="hex8",
+                                 width=2.0)
+    model = fourdp.Model(mesh)
+    model.set_subregion("b", fourdp.Material("b", E=1.0, nu=0.3))
+    term = _obstacle(kind, dim)
+    model.add_term(term)
+    rng = np.random.default_rng(3)
+    bottom = mesh.node_set("bottom")
+    u = np.zeros((mesh.n_nodes, dim))
+    g0 = term.gaps(u.ravel())[bottom]
+    normal = term._gap(mesh.X[bottom])[1]
+    u[bottom] -= (g0 + rng.uniform(0.02, 0.05, bottom.size))[:, None] * normal
+    u = u.ravel()
+    x = mesh.X + u.reshape(-1, dim)
+    offset = rng.normal(size=(mesh.n_nodes, dim))
+    offset -= np.einsum("nd,nd->n", offset, term._gap(x)[1])[:, None] * term._gap(x)[1]
+    offset /= np.linalg.norm(offset, axis=1)[:, None]
+    scale = np.where(np.arange(mesh.n_nodes) % 2 == 0, 0.2, 2.0)   # N-ish: stick / slip
+    p = K_N * np.maximum(-term.gaps(u), 0.0)
+    term.stick = x - offset * (scale * MU * np.maximum(p, 1.0) / K_T)[:, None]
+    _, _, _, slip = term._friction(u)
+    assert 0 < slip.sum() < bottom.size
+    R, i, j, v = term.evaluate(u, 0.0)
+    K = sp.coo_matrix((v, (i, j)), shape=(u.size,) * 2).toarray()
+    step = 1e-7
+    for _ in range(3):
+        dv = rng.normal(size=u.size)
+        fd = (term.evaluate(u + step * dv, 0.0)[0] - term.evaluate(u - step * dv, 0.0)[0]) \
+            / (2 * step)
+        assert np.allclose(K @ dv, fd, rtol=1e-5, atol=1e-6 * np.abs(fd).max())
+    if kind == "plane":
+        assert not np.allclose(K, K.T)          # slip's tangent is unsymmetric
+
+
+MODEL = """
+[model]
+name = "block"
+[materials.b]
+model = "elastomer"
+E = 100.0
+nu = 0.3
+[geometry]
+length = 10.0
+layers = [ { name = "b", thickness = 5.0, material = "b" } ]
+[mesh]
+nodes = [2, 2]
+element = "quad4"
+[[terms]]
+kind = "rigid_plane"
+point = [0.0, 0.0]
+normal = [0.0, 1.0]
+stiffness = 1000.0
+friction = 0.3
+tangential_stiffness = 230.0
+[time]
+end = 1.0
+"""
+
+
+def test_friction_from_a_model_file_and_what_it_refuses(tmp_path):
+    (tmp_path / "block.toml").write_text(MODEL, encoding="utf-8")
+    (plane,) = load_model(tmp_path / "block.toml", fourdp.plugin_manager()).model.terms
+    assert (plane.mu, plane.k_t, plane.has_history) == (MU, K_T, True)
+    (tmp_path / "bad.toml").write_text(MODEL.replace("friction = 0.3", "friction = -0.3"),
+                                       encoding="utf-8")
+    with pytest.raises(UserError, match="friction"):
+        load_model(tmp_path / "bad.toml", fourdp.plugin_manager())
+    model, plane, _ = dragged_block(2, 10.0, [0.0, 0.1])
+    with pytest.raises(UserError, match="implicit"):
+        model.simulate([0.0, 1.0], fourdp.SolverOptions(integrator="paper"))
+    with pytest.raises(UserError, match="friction"):
+        RigidPlane([0.0, 0.0], [0.0, 1.0], foundation=10.0, friction=0.2)
+    with pytest.raises(UserError, match="friction must be >= 0"):
+        RigidPlane([0.0, 0.0], [0.0, 1.0], 10.0, friction=-0.1)
+    result = model.simulate([0.0, 1.0])
+    summary = plane.summary(result.displacements[-1].ravel(), 1.0)
+    assert summary["nodes_slipping"] == 2 and summary["nodes_sticking"] == 0
+    assert summary["friction_force_N"][0] == pytest.approx(-MU * 10.0, rel=1e-6)
+    assert summary["dissipated_mJ"] == pytest.approx(MU * 10.0 * (0.1 - MU * 5.0 / K_T),
+                                                     rel=1e-6)
