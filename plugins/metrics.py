@@ -46,6 +46,13 @@ per frame, so angles can be followed continuously. Points are named by a node se
 
 ``shape_distance`` — RMS distance (mm) from target points (a user-drawn shape, model
   frame) to the deformed polyline of a node row; 0 when the shape passes through them.
+
+``obstacle_force`` — F (N): the contact force a rigid obstacle (``rigid_plane`` or
+  ``rigid_circle``, or the ``term`` kind named) carries along a ``direction`` — by default
+  against its own ``motion`` (the force resisting it) —, its peak over the run (``reduce
+  = "max"``) or at its end (``"final"``). Pulling an object out of a grasp, the peak is
+  the grasp's holding force. Read from the obstacle's per-step history, not from the
+  frames' shape: one value for the whole run, and no gradient.
 """
 
 from __future__ import annotations
@@ -552,7 +559,57 @@ def _read_points(path: Path) -> np.ndarray:
         raise UserError(f"not a number: {exc}", file=str(path)) from None
 
 
+class ObstacleForce(fourdp.Metric):
+    name = "obstacle_force"
+    unit = "N"
+    description = ("F: force on a rigid obstacle along a direction, peak over the run "
+                   "(a pull-out's holding force) or final")
+    options = ("term", "direction", "reduce")
+
+    def __init__(self, term=None, direction=None, reduce="max"):
+        if reduce not in ("max", "final"):
+            raise UserError(f"reduce must be 'max' or 'final', got {reduce!r}",
+                            field="reduce")
+        if direction is not None and not (isinstance(direction, list) and direction and all(
+                isinstance(v, (int, float)) and not isinstance(v, bool) for v in direction)
+                and any(direction)):
+            raise UserError("direction must be a non-zero list of numbers", field="direction")
+        self.term, self.reduce = term, reduce
+        self.direction = None if direction is None else np.asarray(direction, float)
+
+    def _obstacle(self, model):
+        found = [t for t in model.terms if t.kind in ("rigid_plane", "rigid_circle")]
+        if self.term is not None:
+            found = [t for t in found if t.kind == self.term]
+        if not found:
+            raise UserError(f"the model has no {self.term or 'rigid_plane or rigid_circle'} "
+                            "term to measure", field="term")
+        return found[0]
+
+    def evaluate(self, positions, model):
+        obstacle = self._obstacle(model)
+        nt = np.asarray(positions).shape[0] if np.ndim(positions) == 3 else 1
+        if not obstacle.history:
+            raise UserError("obstacle_force reads the run's history: measure it right "
+                            "after an implicit simulation", field="name")
+        if self.direction is not None:
+            d = self.direction[: model.mesh.dim]
+        elif obstacle.motion is not None:
+            d = -obstacle.offset(obstacle.motion[-1, 0])
+        else:
+            raise UserError("give direction = [...]: the obstacle does not move, so there "
+                            "is no motion to resist", field="direction")
+        d = d / np.linalg.norm(d)
+        carried = [-float(e["force"] @ d) for e in obstacle.history]    # on the obstacle
+        return np.full(nt, max(carried) if self.reduce == "max" else carried[-1])
+
+    def gradient(self, positions, model):
+        raise UserError("obstacle_force depends on the run's history, not on the final "
+                        "shape: it has no gradient; use a derivative-free optimiser",
+                        field="name")
+
+
 @fourdp.hookimpl
 def fourdp_register_metrics():
     return [ChordLength, ChordFixed, BendingAngle, TipTangentAngle, BendingAngleArc,
-            Displacement, MaxDisplacement, ShapeDistance]
+            Displacement, MaxDisplacement, ShapeDistance, ObstacleForce]

@@ -32,6 +32,8 @@ frictionless or with Coulomb friction, and 2D self-contact.
     # friction = 0.3            # Coulomb μ, optional (default 0: frictionless); a node
                                 # sticks until its tangential force reaches μ × normal
     # tangential_stiffness = 100.0  # N/mm per node: the stick spring (default stiffness)
+    # motion = [[0.0, 0.0, 0.0], [10.0, 0.0, 2.0]]  # optional: [t s, d_x, d_y (, d_z) mm]
+                                # rows, the obstacle moved rigidly by d(t) (lifted, pushed)
     # foundation = 50.0         # N/mm³, instead of stiffness (2D): an elastic floor, its
                                 # pressure k_f × depth integrated along the boundary
                                 # edges that face it
@@ -330,12 +332,19 @@ class _Obstacle(Term):
     a node in contact sticks to where it touched down, held by a tangential spring of
     ``tangential_stiffness`` k_t (N/mm per node, default k), until the spring's force
     reaches μ × its normal force; then it slips with the force μ p. Each accepted step
-    moves the stick points (``commit``) and adds the slip's dissipation; ``history``
-    keeps, per step, the friction and normal force on the part, the nodes sticking and
-    slipping and the energy dissipated so far (N·mm).
+    moves the stick points (``commit``) and adds the slip's dissipation.
+
+    ``motion`` moves the obstacle rigidly by a prescribed offset d(t) (mm, piecewise
+    linear through the rows (t, d_x, d_y[, d_z]), held outside): lifted, pushed, pulled
+    out of a grasp. Gaps and stick points live in the obstacle's own frame, so a node
+    stuck to a moving obstacle is carried along. ``history`` keeps, per accepted step,
+    the obstacle's ``offset``, the contact ``force`` on the part (N), the normal force,
+    the friction force, the nodes sticking and slipping and the energy dissipated so far
+    (N·mm) — what a pull-out's holding force is read from (the ``obstacle_force`` metric).
     """
 
-    def __init__(self, stiffness, nodes=None, friction=0.0, tangential_stiffness=None):
+    def __init__(self, stiffness, nodes=None, friction=0.0, tangential_stiffness=None,
+                 motion=None):
         if stiffness <= 0:
             raise UserError(f"stiffness must be > 0, got {stiffness:g}")
         if friction < 0:
@@ -346,13 +355,30 @@ class _Obstacle(Term):
         self.nodes = None if nodes is None else np.asarray(nodes, np.int64)
         self.mu = float(friction)
         self.k_t = float(stiffness if tangential_stiffness is None else tangential_stiffness)
+        self.motion = None if motion is None else np.asarray(motion, float)
+        if self.motion is not None and (self.motion.ndim != 2 or len(self.motion) < 2
+                                        or np.any(np.diff(self.motion[:, 0]) <= 0)):
+            raise UserError("motion must be at least two rows [t, d_x, d_y(, d_z)] with "
+                            "increasing times")
 
     @staticmethod
     def friction_of(table) -> dict:
-        """The friction fields of an obstacle's ``[[terms]]`` table."""
-        return dict(friction=table.number("friction", 0.0, nonnegative=True),
-                    tangential_stiffness=table.number("tangential_stiffness", None,
-                                                      positive=True))
+        """The friction and motion fields of an obstacle's ``[[terms]]`` table."""
+        out = dict(friction=table.number("friction", 0.0, nonnegative=True),
+                   tangential_stiffness=table.number("tangential_stiffness", None,
+                                                     positive=True))
+        if "motion" in table:
+            rows = table.raw("motion")
+            if not (isinstance(rows, list) and len(rows) >= 2 and all(
+                    isinstance(r, list) and len(r) == len(rows[0]) in (3, 4) and all(
+                        isinstance(v, (int, float)) and not isinstance(v, bool) for v in r)
+                    for r in rows)):
+                raise table.error("motion", "must be at least two rows [t s, d_x mm, d_y mm"
+                                  "(, d_z mm)] of one length")
+            if any(b[0] <= a[0] for a, b in zip(rows, rows[1:])):
+                raise table.error("motion", "times (first column) must increase")
+            out["motion"] = rows
+        return out
 
     @property
     def has_history(self) -> bool:
@@ -363,29 +389,40 @@ class _Obstacle(Term):
         self.nodes = np.arange(model.mesh.n_nodes) if self.nodes is None else self.nodes
         self.body = bodies(model.mesh)
         self.k = self.stiffness
+        if self.motion is not None and self.motion.shape[1] != 1 + self.dim:
+            raise UserError(f"motion needs rows [t, {', '.join('d_' + a for a in 'xyz'[:self.dim])}]"
+                            f" for a {self.dim}D model")
         self.restart()
 
     def restart(self):
-        self.stick = self.X[self.nodes].copy()       # where each node stuck (mm)
+        self.stick = self.X[self.nodes].copy()       # where each node stuck (mm, own frame)
         self.dissipated = 0.0                        # N·mm
         self.history: list[dict] = []
 
     def _gap(self, x):
         raise NotImplementedError
 
-    def _positions(self, u):
-        return self.X[self.nodes] + u.reshape(-1, self.dim)[self.nodes]
+    def offset(self, t: float) -> np.ndarray:
+        """The obstacle's displacement d(t) (mm) from where the table puts it."""
+        if self.motion is None:
+            return np.zeros(self.dim)
+        return np.array([np.interp(t, self.motion[:, 0], self.motion[:, 1 + i])
+                         for i in range(self.dim)])
 
-    def gaps(self, u):
+    def _positions(self, u, t):
+        """The listed nodes' positions in the obstacle's frame (mm)."""
+        return self.X[self.nodes] + u.reshape(-1, self.dim)[self.nodes] - self.offset(t)
+
+    def gaps(self, u, t=0.0):
         """Signed distance (mm) of every listed node from the obstacle (< 0: inside)."""
-        return self._gap(self._positions(u))[0]
+        return self._gap(self._positions(u, t))[0]
 
-    def node_gaps(self, u):
-        return self.nodes, self.gaps(u)
+    def node_gaps(self, u, t=0.0):
+        return self.nodes, self.gaps(u, t)
 
-    def _friction(self, u):
+    def _friction(self, u, t):
         """(nodes in contact, their tangential forces on the part, tangents, slipping)."""
-        x = self._positions(u)
+        x = self._positions(u, t)
         g, n, H = self._gap(x)
         on = g <= 0
         f_t, K, slip = node_friction(g[on], n[on], H[on], x[on] - self.stick[on], self.k,
@@ -393,7 +430,7 @@ class _Obstacle(Term):
         return self.nodes[on], f_t, K, slip
 
     def evaluate(self, u, t):
-        x = self._positions(u)
+        x = self._positions(u, t)
         g, n, H = self._gap(x)
         if np.ndim(self.k) == 0:
             R, rows, cols, vals = node_obstacle(self.nodes, g, n, H, self.k, u.size)
@@ -407,7 +444,7 @@ class _Obstacle(Term):
             vals = vals * np.repeat(k, self.dim * self.dim)
         if self.mu == 0:
             return R, rows, cols, vals
-        nodes, f_t, K, _ = self._friction(u)
+        nodes, f_t, K, _ = self._friction(u, t)
         R.reshape(-1, self.dim)[nodes] -= f_t
         dofs = nodes[:, None] * self.dim + np.arange(self.dim)[None]
         return (R, np.concatenate([rows, np.repeat(dofs, self.dim, axis=1).ravel()]),
@@ -415,18 +452,22 @@ class _Obstacle(Term):
                 np.concatenate([vals, K.ravel()]))
 
     def commit(self, u, t):
-        x = self._positions(u)
+        x = self._positions(u, t)
         g, n, H = self._gap(x)
-        nodes, f_t, _, slip = self._friction(u)
-        self.stick, slid = friction_return(g, n, H, x, self.stick, self.k, self.k_t, self.mu)
-        self.dissipated += float(np.sum(self.mu * self.k * np.maximum(-g, 0.0) * slid))
-        self.history.append(dict(
-            time=float(t), friction_force=f_t.sum(axis=0),
-            normal_force=float(self.k * np.maximum(-g, 0.0).sum()),
-            sticking=nodes[~slip], slipping=nodes[slip], dissipated=self.dissipated))
+        force = -self.evaluate(u, t)[0].reshape(-1, self.dim).sum(axis=0)
+        entry = dict(time=float(t), offset=self.offset(t), force=force,
+                     normal_force=float(np.sum(self.k * np.maximum(-g, 0.0))))
+        if self.mu > 0:
+            nodes, f_t, _, slip = self._friction(u, t)
+            self.stick, slid = friction_return(g, n, H, x, self.stick, self.k, self.k_t,
+                                               self.mu)
+            self.dissipated += float(np.sum(self.mu * self.k * np.maximum(-g, 0.0) * slid))
+            entry.update(friction_force=f_t.sum(axis=0), sticking=nodes[~slip],
+                         slipping=nodes[slip], dissipated=self.dissipated)
+        self.history.append(entry)
 
     def energy(self, u, t):
-        g = np.minimum(self.gaps(u), 0.0)
+        g = np.minimum(self.gaps(u, t), 0.0)
         return 0.5 * float(np.sum(self.k * g * g))
 
     def couplings(self):
@@ -442,14 +483,14 @@ class _Obstacle(Term):
         ``force``) and the nodes ``sticking`` and ``slipping`` at the last accepted step
         (before the first: against the as-printed stick points)."""
         f = -self.evaluate(u, t)[0].reshape(-1, self.dim)
-        g = self.gaps(u)
+        g = self.gaps(u, t)
         touching = self.nodes[g < 0]
         per_body = np.zeros((self.body.max() + 1, self.dim))
         np.add.at(per_body, self.body, f)
         out = dict(force=f.sum(axis=0), body_forces=per_body, nodes=touching, gaps=g[g < 0],
                    positions=self.X[touching] + u.reshape(-1, self.dim)[touching])
         if self.mu > 0:
-            nodes, f_t, _, slip = self._friction(u)
+            nodes, f_t, _, slip = self._friction(u, t)
             state = self.history[-1] if self.history else dict(sticking=nodes[~slip],
                                                                 slipping=nodes[slip])
             out.update(friction_force=f_t.sum(axis=0), sticking=state["sticking"],
@@ -503,24 +544,25 @@ class RigidPlane(_Obstacle):
                               "boundary facing the floor")
         nodes = select_nodes(table, "nodes") if "nodes" in table else None
         friction = cls.friction_of(table)
-        if k_f is not None and friction["friction"] > 0:
-            raise table.error("friction", "is for stiffness (nodal contact); a foundation "
-                              "floor is frictionless")
+        for key in ("friction", "motion"):
+            if k_f is not None and key in table:
+                raise table.error(key, "is for stiffness (nodal contact); a foundation "
+                                  "floor is frictionless and fixed")
         table.finish()
         return cls(point, normal, k, nodes, foundation=k_f, **friction)
 
     def __init__(self, point, normal, stiffness=None, nodes=None, foundation=None,
-                 friction=0.0, tangential_stiffness=None):
+                 friction=0.0, tangential_stiffness=None, motion=None):
         if (stiffness is None) == (foundation is None):
             raise UserError("rigid_plane needs stiffness (N/mm per node) or foundation "
                             "(N/mm³), one of them")
         if foundation is not None and foundation <= 0:
             raise UserError(f"foundation must be > 0, got {foundation:g}")
-        if foundation is not None and friction > 0:
-            raise UserError("rigid_plane: friction needs stiffness (nodal contact); a "
-                            "foundation floor is frictionless")
+        if foundation is not None and (friction > 0 or motion is not None):
+            raise UserError("rigid_plane: friction and motion need stiffness (nodal "
+                            "contact); a foundation floor is frictionless and fixed")
         super().__init__(1.0 if stiffness is None else stiffness, nodes, friction,
-                         tangential_stiffness)
+                         tangential_stiffness, motion)
         self.foundation = None if foundation is None else float(foundation)
         n = np.asarray(normal, float)
         self.normal = n / np.linalg.norm(n)
@@ -699,10 +741,10 @@ class RigidCylinder(_Obstacle):
         return cls(center, radius, k, axis, nodes, **friction)
 
     def __init__(self, center, radius, stiffness, axis=None, nodes=None, friction=0.0,
-                 tangential_stiffness=None):
+                 tangential_stiffness=None, motion=None):
         if radius <= 0:
             raise UserError(f"radius must be > 0, got {radius:g}")
-        super().__init__(stiffness, nodes, friction, tangential_stiffness)
+        super().__init__(stiffness, nodes, friction, tangential_stiffness, motion)
         self.center = np.asarray(center, float)
         self.radius = float(radius)
         self.axis = None if axis is None else np.asarray(axis, float) / np.linalg.norm(axis)
@@ -725,7 +767,7 @@ class RigidCylinder(_Obstacle):
         per body touching it a region (``regions``: body, the angles ``from``–``to``
         (deg) and the ``arc`` (mm) its contact nodes span on the circle, its ``force``)."""
         out = super().contact(u, t)
-        d = out["positions"][:, :2] - self.center[:2]
+        d = out["positions"][:, :2] - (self.center + self.offset(t))[:2]
         ang = np.degrees(np.arctan2(d[:, 1], d[:, 0]))
         out["angles"] = ang
         regions = []

@@ -33,7 +33,7 @@ import fourdp
 from fourdp.errors import UserError
 from fourdp.fe.constraints import History
 from fourdp.modelfile import load_model
-from fourdp_plugins.terms import RigidCylinder, RigidPlane
+from fourdp_plugins.terms import NodalSprings, RigidCylinder, RigidPlane
 
 MU, K_N, K_T = 0.3, 1.0e3, 230.0     # k_t: no stick–slip switch falls on a step
 
@@ -182,7 +182,7 @@ def test_the_friction_tangent_matches_finite_differences(kind, dim):
     scale = np.where(np.arange(mesh.n_nodes) % 2 == 0, 0.2, 2.0)   # N-ish: stick / slip
     p = K_N * np.maximum(-term.gaps(u), 0.0)
     term.stick = x - offset * (scale * MU * np.maximum(p, 1.0) / K_T)[:, None]
-    _, _, _, slip = term._friction(u)
+    _, _, _, slip = term._friction(u, 0.0)
     assert 0 < slip.sum() < bottom.size
     R, i, j, v = term.evaluate(u, 0.0)
     K = sp.coo_matrix((v, (i, j)), shape=(u.size,) * 2).toarray()
@@ -242,3 +242,58 @@ def test_friction_from_a_model_file_and_what_it_refuses(tmp_path):
     assert summary["friction_force_N"][0] == pytest.approx(-MU * 10.0, rel=1e-6)
     assert summary["dissipated_mJ"] == pytest.approx(MU * 10.0 * (0.1 - MU * 5.0 / K_T),
                                                      rel=1e-6)
+
+
+def block_on(plane, N: float, hold_x=True, spring=None):
+    """The stiff 2D block on ``plane`` (y = 0 as printed), pressed by N; x held on every
+    node, or by springs of total stiffness ``spring`` (N/mm) on its top."""
+    mesh = fourdp.strip_mesh(10.0, [("b", 5.0)], nodes=(2, 2), element="quad4")
+    model = fourdp.Model(mesh)
+    model.set_subregion("b", fourdp.Material("b", E=100.0, nu=0.3))
+    top = mesh.node_set("top")
+    model.add_nodal_force(top, [0.0, -N / top.size])
+    if hold_x:
+        model.fix(np.arange(mesh.n_nodes), [0])
+    else:
+        model.add_term(NodalSprings(top, [spring / top.size, 0.0]))
+    model.add_term(plane)
+    return model, mesh
+
+
+def test_a_moving_plane_lifts_the_block_it_carries():
+    """Frictionless, raised by 2 mm: the bottom sits 2 mm − p/k higher, the plane carries
+    the weight N throughout (obstacle_force against its motion)."""
+    N, lift = 10.0, 2.0
+    plane = RigidPlane([0.0, 0.0], [0.0, 1.0], K_N, motion=[[0.0, 0.0, 0.0], [1.0, 0.0, lift]])
+    model, mesh = block_on(plane, N)
+    result = model.simulate(np.linspace(0.0, 1.0, 5))
+    bottom = mesh.node_set("bottom")
+    rise = result.displacements[1:, bottom, 1]                      # t = 0: as printed
+    expected = np.linspace(0.0, lift, 5)[1:, None] - N / 2 / K_N
+    assert rise == pytest.approx(np.broadcast_to(expected, rise.shape), abs=1e-8)
+    assert [e["offset"][1] for e in plane.history][-1] == pytest.approx(lift)
+    metric = fourdp.plugin_manager().metrics.get("obstacle_force")()
+    assert metric.final(result.positions, model) == pytest.approx(N, rel=1e-8)
+
+
+def test_a_conveyor_plane_drags_a_block_on_a_spring_until_it_slips():
+    """The plane moves 2 mm along x under a block held by a spring K_s: the block rides
+    along (stuck: the stick points move with the plane) until the spring pulls μN, then
+    the plane slides under it, which stays where K_s x = μN; the plane carries μN against
+    its motion."""
+    N, Ks, travel = 10.0, 5.0, 2.0
+    plane = RigidPlane([0.0, 0.0], [0.0, 1.0], K_N, friction=MU, tangential_stiffness=K_T,
+                       motion=[[0.0, 0.0, 0.0], [1.0, travel, 0.0]])
+    model, mesh = block_on(plane, N, hold_x=False, spring=Ks)
+    result = model.simulate(np.linspace(0.0, 1.0, 11))
+    top = mesh.node_set("top")
+    x_top = result.displacements[:, top, 0].mean(axis=1)
+    stuck = [e["slipping"].size == 0 for e in plane.history]
+    assert stuck[0] and not stuck[-1]
+    early = next(k for k, e in enumerate(plane.history) if e["time"] > 0.01)
+    assert plane.history[early]["offset"][0] > 0 and stuck[early]
+    assert x_top[-1] == pytest.approx(MU * N / Ks, rel=1e-6)        # K_s x = μN
+    metric = fourdp.plugin_manager().metrics.get("obstacle_force")(reduce="final")
+    assert metric.final(result.positions, model) == pytest.approx(MU * N, rel=1e-6)
+    with pytest.raises(UserError, match="gradient"):
+        metric.gradient(result.positions, model)

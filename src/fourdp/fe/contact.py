@@ -105,7 +105,12 @@ def _tangential(g, n, H, e):
 
 def node_friction(g, n, H, e, k: float, k_t: float, mu: float):
     """Friction at nodes in contact (g ≤ 0): the tangential force on the part f_t (m, d),
-    the tangent ∂(−f_t)/∂x (m, d, d) and which nodes slip (m,), at e = x − ξ."""
+    the tangent ∂(−f_t)/∂x (m, d, d) and which nodes slip (m,), at e = x − ξ.
+
+    A node only touching (g = 0: no normal force, so no friction force) keeps the stick
+    tangent: from the as-printed state, where resting nodes touch, the slip tangent
+    would couple the tangential force to the penetration alone and let the first Newton
+    update drag the part to the far end of its slip."""
     p = k * np.maximum(-g, 0.0)
     e_t, De = _tangential(g, n, H, e)
     stretch = np.linalg.norm(e_t, axis=1)
@@ -116,8 +121,10 @@ def node_friction(g, n, H, e, k: float, k_t: float, mu: float):
         s = e_t[slip] / stretch[slip, None]
         f_t[slip] = -(mu * p[slip])[:, None] * s
         across = np.eye(n.shape[1])[None] - s[:, :, None] * s[:, None, :]
-        K[slip] = (-mu * k * s[:, :, None] * n[slip][:, None, :]
-                   + (mu * p[slip] / stretch[slip])[:, None, None] * (across @ De[slip]))
+        pressed = (p[slip] > 0)[:, None, None]
+        K[slip] = np.where(pressed, -mu * k * s[:, :, None] * n[slip][:, None, :]
+                           + (mu * p[slip] / stretch[slip])[:, None, None]
+                           * (across @ De[slip]), K[slip])
     return f_t, K, slip
 
 

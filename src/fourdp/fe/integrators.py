@@ -170,9 +170,9 @@ def integrate(model, times: np.ndarray, options, progress=None, observer=None,
     if times.ndim != 1 or times.size < 1 or np.any(np.diff(times) <= 0):
         raise UserError("output times must be a non-empty, increasing list")
     model.check()
-    history = [term for term in model.terms if term.has_history]
-    for term in history:
+    for term in model.terms:
         term.restart()
+    history = [term for term in model.terms if term.has_history]
     if options.integrator == "implicit":
         if options.newton_start not in ("cubic", "predictor"):
             raise UserError(f"unknown newton_start {options.newton_start!r}; allowed: "
@@ -777,8 +777,7 @@ def _implicit(model, times, opt, progress, observer=None, schedule=None):
             observer(Step(solver, t_new, dt, dt_prev, order, u, lam_new, ts, us, n_acc,
                           range(first, out)))
         for term in model.terms:
-            if term.has_history:
-                term.commit(u, t_new)
+            term.commit(u, t_new)
         u3, t3 = us[2], ts[2]
         umax = [kernels.max_abs(u) if n_acc == 0 else u_max, umax[0]]
         us = [u, us[0], us[1]]

@@ -36,18 +36,19 @@ class Term:
     def energy(self, u: np.ndarray, t: float) -> float:
         return 0.0
 
-    #: True when the term has a history (friction's stick points): the integrator then
-    #: calls :meth:`restart` when a run starts and :meth:`commit` after every accepted
-    #: step, and methods that assume a path-independent residual (the explicit ``paper``
+    #: True when the residual depends on the path, not only on (u, t) — friction's stick
+    #: points: methods that assume a path-independent residual (the explicit ``paper``
     #: integrator, direct sensitivities) refuse the model
     has_history: ClassVar[bool] = False
 
     def restart(self) -> None:
-        """A run starts from the as-printed state: forget an earlier run's history."""
+        """A run starts from the as-printed state: forget an earlier run's history (the
+        implicit integrator calls it on every term)."""
 
     def commit(self, u: np.ndarray, t: float) -> None:
-        """The step to time t converged at displacements u: update the history (Newton
-        iterates inside a step never change it, so a rejected step costs nothing)."""
+        """The step to time t converged at displacements u: update a history, record what
+        the step did (Newton iterates inside a step never come here, so a rejected step
+        costs nothing). The implicit integrator calls it on every term."""
 
     def couplings(self):
         """The groups of nodes whose dofs this term's tangent may couple, fixed for the
@@ -64,9 +65,9 @@ class Term:
         strings; units in the keys), e.g. a contact force; None reports nothing."""
         return None
 
-    def node_gaps(self, u: np.ndarray) -> tuple[np.ndarray, np.ndarray] | None:
+    def node_gaps(self, u: np.ndarray, t: float = 0.0) -> tuple[np.ndarray, np.ndarray] | None:
         """A contact term's (nodes, signed gaps in mm: < 0 in contact) at displacements
-        u (ndof,), for ``studyctl export``; None for a term without gaps."""
+        u (ndof,) and time t (s), for ``studyctl export``; None for a term without gaps."""
         return None
 
     @classmethod

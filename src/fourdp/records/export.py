@@ -90,12 +90,12 @@ def von_mises(sigma: np.ndarray) -> np.ndarray:
     return np.sqrt(1.5 * np.einsum("...ij,...ij->...", s, s))
 
 
-def contact_gaps(model, U: np.ndarray) -> dict[str, np.ndarray]:
+def contact_gaps(model, U: np.ndarray, t: float) -> dict[str, np.ndarray]:
     """``gap_<term>`` per contact term (:meth:`fourdp.fe.terms.Term.node_gaps`): the signed
     gap (mm, < 0 in contact) at the nodes it watches, NaN elsewhere."""
     out = {}
     for k, term in enumerate(model.terms):
-        found = term.node_gaps(U.ravel())
+        found = term.node_gaps(U.ravel(), t)
         if found is None:
             continue
         nodes, gaps = found
@@ -121,7 +121,7 @@ def frame_fields(ds, model) -> list[tuple[float, dict, dict]]:
         J = np.linalg.det(F)
         sigma = np.einsum("eqik,eqkl,eqjl->eqij", F, S, F) / J[..., None, None]
         sigma3 = _pad(_cell_mean(sigma, w))
-        point = {"displacement": _xyz(U)} | contact_gaps(model, U)
+        point = {"displacement": _xyz(U)} | contact_gaps(model, U, float(t))
         cell = {"material": np.asarray(ds["element_material"].values, np.int64),
                 "green_lagrange_strain": _pad(_cell_mean(E, w)),
                 "free_strain": _pad(st.e4),
