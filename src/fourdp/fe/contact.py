@@ -156,7 +156,7 @@ def boundary_segments(mesh) -> np.ndarray:
     """
     if mesh.dim != 2:
         raise UserError("self-contact is implemented in 2D only")
-    perim = _perimeter(mesh.family)
+    perim = perimeter(mesh.family)
     a = mesh.conn[:, perim]
     b = np.roll(a, -1, axis=1)
     seg = np.column_stack([a.ravel(), b.ravel()])
@@ -183,7 +183,7 @@ def boundary_edges(mesh) -> np.ndarray:
         raise UserError("boundary edges are implemented in 2D only")
     fam = mesh.family
     ref = fam.ref_nodes
-    perim = _perimeter(fam)
+    perim = perimeter(fam)
     lo, hi = ref.min(axis=0), ref.max(axis=0)
     # a vertex of the reference cell: no coordinate strictly inside (quads) / a corner
     # of the triangle (simplex: every perimeter node of a linear triangle)
@@ -414,7 +414,7 @@ def node_segment_penalty(x, seg, nodes, pair, gap, stiffness, R, rows, cols, val
 
 # --- checking a result ------------------------------------------------------------
 
-def _perimeter(family) -> np.ndarray:
+def perimeter(family) -> np.ndarray:
     """Local indices of an element's perimeter nodes, counter-clockwise."""
     ref = family.ref_nodes
     c = ref.mean(axis=0)
@@ -434,7 +434,7 @@ def interpenetration(mesh, x: np.ndarray, exclude: float) -> float:
     """
     seg = boundary_segments(mesh)
     nodes = np.unique(seg)
-    poly = x[mesh.conn[:, _perimeter(mesh.family)]]              # (ne, m, 2)
+    poly = x[mesh.conn[:, perimeter(mesh.family)]]              # (ne, m, 2)
     a, b = poly, np.roll(poly, -1, axis=1)
     p = x[nodes][:, None, None, :]                               # (nb, 1, 1, 2)
     straddle = (a[None, ..., 1] > p[..., 1]) != (b[None, ..., 1] > p[..., 1])

@@ -1,0 +1,92 @@
+"""The gripper grasp (issue 18, item 4): the paper's EAP fingers close on a rigid cylinder
+with Coulomb friction, the cylinder is pulled out along them, and the peak force they
+resist it with — the holding force — is designed for (studies/gripper_grasp*.toml).
+
+Checked here on a coarser mesh (21 × 11 per finger): equilibrium — the holder's clamp
+reactions carry what the contact terms put on the fingers (the constraints' reactions
+against the penalty forces, two code paths); the friction bound — the
+friction the object feels never exceeds μ × the normal force; the figure's arrows sum
+to the obstacle's force; and a design for a holding force reaches it.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+import fourdp
+from fourdp.design.designfile import load_design
+from fourdp.design.loop import run_design
+from fourdp.modelfile import build_model, read_model_data
+
+ROOT = Path(__file__).resolve().parents[1]
+MODEL = ROOT / "studies" / "gripper_grasp_model.toml"
+COARSE = [21, 11]
+MU = 0.5
+
+
+@pytest.fixture(scope="module")
+def grasp():
+    plugins = fourdp.plugin_manager()
+    data = read_model_data(MODEL)
+    data["mesh"]["nodes"] = COARSE
+    spec = build_model(data, MODEL, plugins)
+    result = spec.model.simulate(spec.times, spec.options)
+    return spec.model, result, plugins
+
+
+def test_the_holder_carries_what_the_object_puts_on_the_fingers(grasp):
+    model, result, _ = grasp
+    u, t = result.displacements[-1].ravel(), float(result.times[-1])
+    contact = sum(term.evaluate(u, t)[0] for term in model.terms).reshape(-1, 2)
+    on_fingers = -contact.sum(axis=0)                  # what the terms push them with
+    clamp = result.reactions.reshape(-1, 2).sum(axis=0)
+    assert np.linalg.norm(on_fingers) > 0.05           # N: the grasp holds something
+    # the reactions (what the supports carry) come from the residual one Newton update
+    # before the converged state, so they agree to the Newton tolerance, not round-off
+    assert clamp == pytest.approx(on_fingers, abs=1e-4 * np.linalg.norm(on_fingers))
+
+
+def test_friction_never_exceeds_mu_times_the_normal_force(grasp):
+    model, _, _ = grasp
+    obstacle = model.terms[0]
+    assert obstacle.kind == "rigid_circle" and obstacle.mu == MU
+    pulled = [e for e in obstacle.history if e["time"] > 90.0]
+    assert pulled and all(np.linalg.norm(e["friction_force"]) <= MU * e["normal_force"]
+                          * (1 + 1e-9) for e in pulled)
+    assert pulled[-1]["slipping"].size > 0 and pulled[-1]["sticking"].size == 0
+    peak = max(e["force"][0] for e in obstacle.history)          # on the fingers, along x
+    metric = fourdp.plugin_manager().metrics.get("obstacle_force")()
+    assert metric.evaluate(np.zeros((1, 1, 2)), model)[0] == pytest.approx(peak, rel=1e-12)
+
+
+def test_the_grasp_figure_draws_the_contact_forces(tmp_path):
+    path = ROOT / "docs" / "examples" / "render_grasp.py"
+    spec = importlib.util.spec_from_file_location("render_grasp", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    out = module.render(str(MODEL), str(tmp_path / "grasp.png"), nodes=COARSE)
+    assert (tmp_path / "grasp.png").stat().st_size > 20_000
+    assert out["nodes_in_contact"] >= 4
+    assert out["arrows_sum_N"] == pytest.approx(out["contact_force_N"], rel=1e-12)
+    assert out["holding_force_N"] > 0.05
+
+
+def test_a_design_reaches_a_holding_force(tmp_path):
+    """The shortest finger for 0.06 N (1.5 × a 4 g object): bracketed on [22, 32] mm."""
+    design = tmp_path / "grasp.toml"
+    design.write_text((ROOT / "studies" / "gripper_grasp_design.toml").read_text()
+                      .replace('model = "gripper_grasp_model.toml"',
+                               f'model = "{MODEL.as_posix()}"')
+                      .replace("target = 0.0736", "target = 0.06")
+                      .replace('"time.frames" = 2', f'"time.frames" = 2\n"mesh.nodes" = {COARSE}'),
+                      encoding="utf-8")
+    plugins = fourdp.plugin_manager()
+    spec = load_design(design, plugins)
+    outcome = run_design(spec, plugins, tmp_path / "grasp.h5")
+    assert outcome.reached
+    assert outcome.metric == pytest.approx(0.06, abs=2e-4)
+    assert 22.0 < outcome.x[0] < 28.0
