@@ -1,6 +1,6 @@
 """Built-in physics terms (``[[terms]]`` in a model file): springs, a compliant rigid
 jaw, a buoyancy body force, contact with rigid obstacles (plane, circle / cylinder),
-frictionless or with Coulomb friction, and 2D self-contact.
+frictionless or with Coulomb friction, and self-contact (2D and 3D).
 
     [[terms]]
     kind = "springs"            # a compliant clamp: nodes tied to their place by springs
@@ -46,7 +46,7 @@ frictionless or with Coulomb friction, and 2D self-contact.
     stiffness = 10.0            # N/mm per node in contact
 
     [[terms]]
-    kind = "self_contact"       # 2D: the part's boundary against itself (and other bodies)
+    kind = "self_contact"       # the part's boundary against itself (and other bodies)
     stiffness = 10.0            # N/mm per node in contact
     exclude = 6.0               # mm, optional: as-printed neighbours that never touch
     depth = 2.0                 # mm, optional: deepest penetration still seen as contact
@@ -67,6 +67,7 @@ from fourdp.fe.contact import (bodies, boundary_edges, boundary_node_segments,
                                boundary_segments, cylinder_gap, friction_return,
                                node_friction, node_obstacle, node_segment_pairs,
                                node_segment_penalty, plane_gap)
+from fourdp.fe.contact3d import boundary_triangles, node_triangle_pairs, node_triangle_penalty
 from fourdp.fe.terms import Term
 
 
@@ -801,8 +802,9 @@ def _angular_span(angles_deg: np.ndarray) -> tuple[float, float]:
 
 
 class SelfContact(Term):
-    """Frictionless self-contact of a 2D part: its boundary nodes against its own boundary
-    segments (node-to-segment penalty, :mod:`fourdp.fe.contact`).
+    """Frictionless self-contact: a 2D part's boundary nodes against its own boundary
+    segments (node-to-segment penalty, :mod:`fourdp.fe.contact`), a 3D hex part's against
+    its own boundary triangles (node-to-face, :mod:`fourdp.fe.contact3d`).
 
     ``exclude`` (mm): segments closer than this to a node in the as-printed shape are never
     its partners (the node's own and neighbouring segments, the opposite face of a thin
@@ -834,14 +836,19 @@ class SelfContact(Term):
     def setup(self, model):
         super().setup(model)
         mesh = model.mesh
-        self.seg = boundary_segments(mesh)
-        nodes, adjacent = boundary_node_segments(self.seg, mesh.n_nodes)
-        if self.only is not None:                      # restrict the nodes that probe
-            keep = np.isin(nodes, self.only)
-            if not keep.any():
-                raise UserError("nodes selects no boundary node")
-            nodes, adjacent = nodes[keep], adjacent[keep]
-        self.nodes, self.adjacent = nodes, np.ascontiguousarray(adjacent)
+        if mesh.dim == 3:
+            self.tri = boundary_triangles(mesh)
+            nodes = np.unique(self.tri)
+            self.step = 1e-7 * float(np.ptp(mesh.X, axis=0).max())
+        else:
+            self.seg = boundary_segments(mesh)
+            nodes, adjacent = boundary_node_segments(self.seg, mesh.n_nodes)
+        keep = np.ones(nodes.size, bool) if self.only is None else np.isin(nodes, self.only)
+        if not keep.any():                             # restrict the nodes that probe
+            raise UserError("nodes selects no boundary node")
+        self.nodes = nodes[keep]
+        if mesh.dim == 2:
+            self.adjacent = np.ascontiguousarray(adjacent[keep])
         self.body = bodies(mesh)
         thickness = min(float(np.ptp(mesh.X[self.body == b, 1]))
                         for b in range(self.body.max() + 1))
@@ -849,7 +856,11 @@ class SelfContact(Term):
         self.depth_mm = float(self.depth) if self.depth else 0.5 * thickness
 
     def pairs(self, u):
-        """(segment (nb,), gap (nb,)) of each probing boundary node; segment −1: none."""
+        """(segment (nb,), gap (nb,)) of each probing boundary node; segment −1: none (3D:
+        the triangle)."""
+        if self.dim == 3:
+            return node_triangle_pairs(self.X + u.reshape(-1, 3), self.X, self.body, self.tri,
+                                       self.nodes, self.depth_mm, self.exclude_mm)
         x = self.X + u.reshape(-1, 2)
         pair = np.empty(self.nodes.size, np.int64)
         gap = np.empty(self.nodes.size)
@@ -859,6 +870,9 @@ class SelfContact(Term):
 
     def evaluate(self, u, t):
         pair, gap = self.pairs(u)
+        if self.dim == 3:
+            return node_triangle_penalty(self.X + u.reshape(-1, 3), self.tri, self.nodes, pair,
+                                         self.stiffness, u.size, self.step)
         m = int(np.count_nonzero(pair >= 0))
         R = np.zeros(u.size)
         rows = np.empty(36 * m, np.int64)
@@ -877,7 +891,7 @@ class SelfContact(Term):
         (nn, 2; N, summing to zero) and the ``force`` (N): the sum of their magnitudes
         over the probing nodes, the total normal force carried."""
         pair, gap = self.pairs(u)
-        R = self.evaluate(u, t)[0].reshape(-1, 2)
+        R = self.evaluate(u, t)[0].reshape(-1, self.dim)
         on = pair >= 0
         return dict(nodes=self.nodes[on], gaps=gap[on], forces=-R,
                     force=float(self.stiffness * np.sum(-gap[on])))
