@@ -8,6 +8,9 @@ fails on time.
 2. Two gripper fingers on a cylinder (studies/gripper_cylinder.toml): force per finger,
    on the object, contact arcs, penetration, clamp reactions against contact forces.
 3. The self-contact search and penalty: time per evaluation at 31 × 9 and 121 × 25.
+4. Friction: the gripper grasp (studies/gripper_grasp_model.toml, 21 × 11 and 41 × 21 per
+   finger) with μ = 0.5 against μ = 0 — wall time (median of 3), steps, Newton
+   iterations and the holding force (the obstacle's peak force against the pull).
 
 Run: ``.venv/bin/python bench/contact.py``.
 """
@@ -104,7 +107,26 @@ def kernel_time() -> None:
               f"{t * 10:.3f} ms")
 
 
+def grasp() -> None:
+    print("gripper grasp, pulled out along the fingers (medians of 3):")
+    source = STUDIES / "gripper_grasp_model.toml"
+    metric = PLUGINS.metrics.get("obstacle_force")()
+    for nodes in ([21, 11], [41, 21]):
+        for mu in (0.5, 0.0):
+            data = read_model_data(source)
+            data["mesh"]["nodes"] = nodes
+            data["terms"][0]["friction"] = mu
+            spec = build_model(data, source, PLUGINS)
+            t, _, r = median_time(lambda: spec.model.simulate(spec.times, spec.options),
+                                  repeats=3)
+            force = metric.final(r.positions, spec.model)
+            print(f"  {nodes[0]} × {nodes[1]}, μ = {mu:.1f}: {t:6.2f} s, "
+                  f"{int(r.stats['steps'])} steps, {int(r.stats['newton_iterations'])} Newton, "
+                  f"holding force {force:.4f} N")
+
+
 if __name__ == "__main__":
     self_contact_cases()
     gripper()
     kernel_time()
+    grasp()

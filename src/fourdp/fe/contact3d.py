@@ -20,7 +20,6 @@ about 1e-8 of its entries.
 from __future__ import annotations
 
 import numpy as np
-from scipy.spatial import cKDTree
 
 from ..errors import UserError
 
@@ -93,6 +92,7 @@ def _gap(xp, xa, xb, xc):
 
 def node_triangle_pairs(x, X, body, tri, nodes, depth: float, exclude: float):
     """(triangle (nb,), gap (nb,)) of each probing node; triangle −1: none."""
+    from scipy.spatial import cKDTree      # here: loading the plugins must stay cheap
     normals = node_normals(x, tri)
     centroid = x[tri].mean(axis=1)
     reach = float(np.linalg.norm(x[tri] - centroid[:, None], axis=2).max()) + depth
