@@ -151,3 +151,13 @@ def test_a_moved_module_imports_from_its_old_path(old, new):
     with pytest.warns(DeprecationWarning, match=new):
         module = importlib.import_module(old)
     assert module is importlib.import_module(new)
+
+
+def test_every_package_is_installed():
+    """A non-editable install ships only the packages pyproject.toml lists (the dashboard
+    was missing once): the list is every package under src/fourdp."""
+    import tomllib
+    listed = tomllib.loads((PACKAGE.parents[1] / "pyproject.toml").read_text())["tool"][
+        "setuptools"]["packages"]
+    found = {module_name(p.parent / "__init__.py") for p in PACKAGE.rglob("__init__.py")}
+    assert set(listed) - {"fourdp_plugins"} == found

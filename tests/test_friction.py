@@ -38,15 +38,21 @@ from fourdp_plugins.terms import NodalSprings, RigidCylinder, RigidPlane
 MU, K_N, K_T = 0.3, 1.0e3, 230.0     # k_t: no stick–slip switch falls on a step
 
 
+def box(dim: int, length: float, thickness: float, nx: int, width: float):
+    """A one-row quad4 strip (2D) or hex8 box one element wide (3D), of material "b"."""
+    if dim == 2:
+        mesh = fourdp.strip_mesh(length, [("b", thickness)], nodes=(nx, 2), element="quad4")
+    else:
+        mesh = fourdp.strip_mesh(length, [("b", thickness)], nodes=(nx, 2, 2), element="hex8",
+                                 width=width)
+    return mesh
+
+
 def dragged_block(dim: int, N: float, path: list[float], direction=None):
     """A stiff block on the plane y = 0, pressed by N (N) on its top and moved as a
     whole along ``direction`` (in x–z) by the piecewise-linear ``path`` (mm at t = 0, 1,
     2, …); y is free, so the block rests on the friction term's normal penalty."""
-    if dim == 2:
-        mesh = fourdp.strip_mesh(10.0, [("b", 5.0)], nodes=(2, 2), element="quad4")
-    else:
-        mesh = fourdp.strip_mesh(10.0, [("b", 5.0)], nodes=(2, 2, 2), element="hex8",
-                                 width=10.0)
+    mesh = box(dim, 10.0, 5.0, 2, 10.0)
     model = fourdp.Model(mesh)
     model.set_subregion("b", fourdp.Material("b", E=100.0, nu=0.3))
     top = mesh.node_set("top")
@@ -159,11 +165,7 @@ def test_the_friction_tangent_matches_finite_differences(kind, dim):
     """Nodes pressed 0.02–0.05 mm into the obstacle, their stick points set so that some
     stick and some slip (none near the limit): K d equals the central difference of the
     residual, with the stick points held."""
-    if dim == 2:
-        mesh = fourdp.strip_mesh(10.0, [("b", 1.0)], nodes=(6, 2), element="quad4")
-    else:
-        mesh = fourdp.strip_mesh(10.0, [("b", 1.0)], nodes=(6, 2, 2), element="hex8",
-                                 width=2.0)
+    mesh = box(dim, 10.0, 1.0, 6, 2.0)
     model = fourdp.Model(mesh)
     model.set_subregion("b", fourdp.Material("b", E=1.0, nu=0.3))
     term = _obstacle(kind, dim)
@@ -247,7 +249,7 @@ def test_friction_from_a_model_file_and_what_it_refuses(tmp_path):
 def block_on(plane, N: float, hold_x=True, spring=None):
     """The stiff 2D block on ``plane`` (y = 0 as printed), pressed by N; x held on every
     node, or by springs of total stiffness ``spring`` (N/mm) on its top."""
-    mesh = fourdp.strip_mesh(10.0, [("b", 5.0)], nodes=(2, 2), element="quad4")
+    mesh = box(2, 10.0, 5.0, 2, 0.0)
     model = fourdp.Model(mesh)
     model.set_subregion("b", fourdp.Material("b", E=100.0, nu=0.3))
     top = mesh.node_set("top")

@@ -22,7 +22,7 @@ import scipy.sparse as sp
 
 import fourdp
 from fourdp.fe.contact3d import boundary_triangles
-from fourdp_plugins.terms import SelfContact
+from shapes import self_penetrating_curl
 
 @pytest.mark.parametrize("element, nodes", [("hex8", (3, 3, 3)), ("hex27", (5, 3, 5))])
 def test_the_boundary_triangles_are_the_surface_facing_out(element, nodes):
@@ -35,24 +35,8 @@ def test_the_boundary_triangles_are_the_surface_facing_out(element, nodes):
     assert volume == pytest.approx(4.0 * 2.0 * 3.0)
 
 
-def curled(element="hex8", nodes=(31, 3, 2)):
-    """A 60 × 2 × 2 mm strip and a displacement curling it 1.1 turns about z, its radius
-    shrinking along it, so that its end passes into its start."""
-    mesh = fourdp.strip_mesh(60.0, [("a", 2.0)], nodes=nodes, element=element, width=2.0)
-    model = fourdp.Model(mesh)
-    model.set_subregion("a", fourdp.Material("a", E=1.0, nu=0.3))
-    term = SelfContact(5.0, exclude=3.0, depth=1.0)
-    model.add_term(term)
-    X = mesh.X
-    R0 = 60.0 / (2 * np.pi * 1.1)
-    theta = X[:, 0] / R0
-    r = R0 + X[:, 1] - 1.8 * X[:, 0] / 60.0
-    x = np.column_stack([-r * np.sin(theta), -r * np.cos(theta), X[:, 2]])
-    return term, (x - X).ravel()
-
-
 def test_the_residual_is_the_energys_gradient_and_the_tangent_its_derivative():
-    term, u = curled()
+    term, u = self_penetrating_curl(dim=3)
     pair, gap = term.pairs(u)
     assert np.count_nonzero(pair >= 0) >= 6 and gap.min() < -0.05
     R, i, j, v = term.evaluate(u, 0.0)

@@ -16,6 +16,7 @@ import scipy.sparse.linalg  # noqa: F401  (sp.linalg)
 import fourdp
 from fourdp.fe.contact import interpenetration
 from fourdp.modelfile import build_model, load_model, read_model_data
+from shapes import self_penetrating_curl
 
 PLUGINS = fourdp.plugin_manager()
 Springs = PLUGINS.terms.get("springs")
@@ -140,21 +141,6 @@ def test_cylinder_tangent_in_3d_matches_finite_differences():
     assert np.allclose(K @ d, fd, rtol=1e-6, atol=1e-9)
     dE = (term.energy(u + h * d, 0.0) - term.energy(u - h * d, 0.0)) / (2 * h)
     assert R @ d == pytest.approx(dE, rel=1e-6)
-
-
-def self_penetrating_curl():
-    """A 60 × 2 mm strip's self-contact term (k = 5 N/mm) and a displacement that curls
-    it by 1.1 turns, its radius shrinking along it, so that it passes through itself."""
-    mesh = fourdp.strip_mesh(60.0, [("a", 2.0)], nodes=(61, 5))
-    model = fourdp.Model(mesh)
-    model.set_subregion("a", fourdp.Material("a", E=1.0, nu=0.3))
-    term = SelfContact(5.0, exclude=3.0, depth=1.0)
-    model.add_term(term)
-    X = mesh.X
-    R0 = 60.0 / (2 * np.pi * 1.1)
-    theta = X[:, 0] / R0
-    r = R0 + X[:, 1] - 1.8 * X[:, 0] / 60.0
-    return term, (np.column_stack([-r * np.sin(theta), -r * np.cos(theta)]) - X).ravel()
 
 
 def test_self_contact_tangent_matches_finite_differences():
