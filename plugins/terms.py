@@ -67,7 +67,8 @@ from fourdp.fe.contact import (bodies, boundary_edges, boundary_node_segments,
                                boundary_segments, cylinder_gap, friction_return,
                                node_friction, node_obstacle, node_segment_pairs,
                                node_segment_penalty, plane_gap)
-from fourdp.fe.contact3d import boundary_triangles, node_triangle_pairs, node_triangle_penalty
+from fourdp.fe.contact3d import (boundary_triangles, node_triangle_pairs,
+                                 node_triangle_penalty, triangle_neighbours)
 from fourdp.fe.terms import Term
 
 
@@ -838,6 +839,7 @@ class SelfContact(Term):
         mesh = model.mesh
         if mesh.dim == 3:
             self.tri = boundary_triangles(mesh)
+            self.neighbours = triangle_neighbours(self.tri)
             nodes = np.unique(self.tri)
             self.step = 1e-7 * float(np.ptp(mesh.X, axis=0).max())
         else:
@@ -859,8 +861,7 @@ class SelfContact(Term):
         """(segment (nb,), gap (nb,)) of each probing boundary node; segment −1: none (3D:
         the triangle)."""
         if self.dim == 3:
-            return node_triangle_pairs(self.X + u.reshape(-1, 3), self.X, self.body, self.tri,
-                                       self.nodes, self.depth_mm, self.exclude_mm)
+            return self._pairs3(u)[:2]
         x = self.X + u.reshape(-1, 2)
         pair = np.empty(self.nodes.size, np.int64)
         gap = np.empty(self.nodes.size)
@@ -868,11 +869,16 @@ class SelfContact(Term):
                            self.exclude_mm, pair, gap)
         return pair, gap
 
+    def _pairs3(self, u):
+        return node_triangle_pairs(self.X + u.reshape(-1, 3), self.X, self.body, self.tri,
+                                   self.neighbours, self.nodes, self.depth_mm, self.exclude_mm)
+
     def evaluate(self, u, t):
-        pair, gap = self.pairs(u)
         if self.dim == 3:
+            pair, gap, feature = self._pairs3(u)
             return node_triangle_penalty(self.X + u.reshape(-1, 3), self.tri, self.nodes, pair,
-                                         self.stiffness, u.size, self.step)
+                                         gap, feature, self.stiffness, u.size, self.step)
+        pair, gap = self.pairs(u)
         m = int(np.count_nonzero(pair >= 0))
         R = np.zeros(u.size)
         rows = np.empty(36 * m, np.int64)

@@ -2,31 +2,36 @@
 
 The boundary of a hex mesh (faces that belong to one element) is cut along each face's
 node grid into triangles (hex8: 2 a face, hex27: 8), each oriented with its normal out
-of the part. A probing boundary node x_p is paired with the triangle it penetrates
-least among those that (i) it projects onto (barycentric λ ≥ −10⁻³), (ii) it lies less than
-``depth`` behind, (iii) face it (the node's outward normal, area-weighted over its own
-triangles, more than 120° from the triangle's) and (iv) were at least ``exclude`` mm
-away in the as-printed shape if on the same body. Its gap is the signed distance from
-the triangle's plane, g = n̂·(x_p − x_a) < 0 inside, with the penalty ½ k g².
+of the part. A probing boundary node x_p is compared with the triangles near it that
+(i) face it (the node's outward normal, area-weighted over its own triangles, more than
+120° from the triangle's) and (ii) were at least ``exclude`` mm away in the as-printed
+shape if on the same body; the nearest one's closest point c — on its face, an edge or
+a vertex — gives the gap g = ±|x_p − c|, negative behind the surface by that feature's
+pseudo-normal (the face's normal, the mean of an edge's two faces', a vertex's
+angle-weighted one: Bærentzen & Aanæs), so g stays continuous as a node slides over an
+edge. A node with −depth < g < 0 is in contact, with the penalty ½ k g².
 
-Because the projection q = Σ λ_i x_i is the closest point of the plane, δg = n̂·(δx_p −
-Σ λ_i δx_i) exactly (the normal's variation is orthogonal to x_p − q, and Σ δλ_i = 0 moves
-q within the plane): the residual k g ∇g is exact and its forces obey action–reaction.
-The tangent is the central difference of that exact residual, pair by pair (12 × 12
-blocks; step 1e-7 of the part's size), so Newton converges as with an exact Hessian to
-about 1e-8 of its entries.
+Since c is the closest point of its feature, δg = e·(δx_p − Σ μ_i δx_i) exactly (e the
+unit direction of x_p − c with g's sign, μ the barycentric coordinates of c): the
+residual k g ∇g is exact and its forces obey action–reaction. The tangent is the central
+difference of that residual pair by pair, measured to the pair's feature held fixed
+(its plane, its edge's line, its vertex: smooth where the clamped closest point is not;
+12 × 12 blocks, step 1e-7 of the part's size), exact to ~1e-8 of its entries.
+
+Verified term by term (tests/test_self_contact_3d.py). Not yet: a whole 3D strip
+curling into itself — where the Fig. 2(b) ring's end faces meet, Newton's iterates run
+away from a first contact of 1e-3 mm (see the README).
 """
-
 from __future__ import annotations
 
 import numpy as np
 
 from ..errors import UserError
 
-#: how far outside a triangle (in barycentric coordinates) a node's projection still
-#: pairs with it: a node on the edge of a face (a strip's side) projects onto that edge
-#: exactly, and must not gain or lose its partner by round-off
-EDGE = 1e-3
+#: a projection this little outside a triangle (barycentric) still counts as on its face:
+#: a node level with a face's edge (a strip's side) must not switch between the plane's
+#: distance and the edge's by round-off, whose Hessians differ
+ON_EDGE = 1e-4
 
 
 def boundary_triangles(mesh) -> np.ndarray:
@@ -90,8 +95,68 @@ def _gap(xp, xa, xb, xc):
     return g, nh, np.stack([1.0 - lam_b - lam_c, lam_b, lam_c], axis=-1)
 
 
-def node_triangle_pairs(x, X, body, tri, nodes, depth: float, exclude: float):
-    """(triangle (nb,), gap (nb,)) of each probing node; triangle −1: none."""
+def triangle_neighbours(tri: np.ndarray) -> np.ndarray:
+    """For each triangle's edges (ab, bc, ca) the triangle across it (nt, 3); −1 on an open
+    edge (a closed boundary has none)."""
+    edges = np.concatenate([tri[:, [0, 1]], tri[:, [1, 2]], tri[:, [2, 0]]])
+    owner = np.tile(np.arange(tri.shape[0]), 3)
+    key = np.sort(edges, axis=1)
+    order = np.lexsort((key[:, 1], key[:, 0]))
+    out = np.full(edges.shape[0], -1, np.int64)
+    same = np.all(key[order][1:] == key[order][:-1], axis=1)
+    a, b = order[:-1][same], order[1:][same]
+    out[a], out[b] = owner[b], owner[a]
+    return out.reshape(3, -1).T
+
+
+def _unit(v):
+    n = np.linalg.norm(v, axis=-1, keepdims=True)
+    return np.divide(v, n, out=np.zeros_like(v), where=n > 0)
+
+
+def _closest(xp, xa, xb, xc):
+    """The closest points of triangles to points: x_p − c (m, 3), the barycentric
+    coordinates of c (m, 3) and its feature (m,): 0 the face, 1–3 the edges ab, bc, ca,
+    4–6 the vertices a, b, c."""
+    _, _, lam = _gap(xp, xa, xb, xc)
+    mu = lam.copy()
+    feature = np.zeros(xp.shape[0], np.int64)
+    outside = ~np.all(lam >= -ON_EDGE, axis=1)
+    best = np.full(xp.shape[0], np.inf)
+    corners = (xa, xb, xc)
+    for k, (i, j) in enumerate(((0, 1), (1, 2), (2, 0))):
+        a, ab = corners[i], corners[j] - corners[i]
+        s = np.clip(np.einsum("md,md->m", xp - a, ab) / np.einsum("md,md->m", ab, ab),
+                    0.0, 1.0)
+        d2 = np.sum((xp - a - s[:, None] * ab) ** 2, axis=1)
+        take = outside & (d2 < best)
+        best[take] = d2[take]
+        mu[take] = 0.0
+        mu[take, i], mu[take, j] = 1.0 - s[take], s[take]
+        feature[take] = np.where(s[take] <= 0.0, 4 + i, np.where(s[take] >= 1.0, 4 + j, 1 + k))
+    c = mu[:, :1] * xa + mu[:, 1:2] * xb + mu[:, 2:] * xc
+    return xp - c, mu, feature
+
+
+def vertex_normals(x: np.ndarray, tri: np.ndarray) -> np.ndarray:
+    """Angle-weighted outward normals at the nodes (nn, 3): with them the sign of the
+    distance to the closest vertex is the side of the surface (Bærentzen & Aanæs)."""
+    out = np.zeros_like(x)
+    n = _unit(np.cross(x[tri[:, 1]] - x[tri[:, 0]], x[tri[:, 2]] - x[tri[:, 0]]))
+    for k in range(3):
+        u = _unit(x[tri[:, (k + 1) % 3]] - x[tri[:, k]])
+        v = _unit(x[tri[:, (k + 2) % 3]] - x[tri[:, k]])
+        angle = np.arccos(np.clip(np.einsum("td,td->t", u, v), -1.0, 1.0))
+        np.add.at(out, tri[:, k], angle[:, None] * n)
+    return _unit(out)
+
+
+def node_triangle_pairs(x, X, body, tri, neighbours, nodes, depth: float, exclude: float):
+    """(triangle, gap, feature) (nb,) of each probing node (triangle −1: none; feature as
+    :func:`_closest`'s). The gap is
+    the signed distance to the nearest candidate triangle's closest point (face, edge or
+    vertex), negative behind the surface by that feature's pseudo-normal, so it is
+    continuous as a node slides over an edge."""
     from scipy.spatial import cKDTree      # here: loading the plugins must stay cheap
     normals = node_normals(x, tri)
     centroid = x[tri].mean(axis=1)
@@ -100,34 +165,68 @@ def node_triangle_pairs(x, X, body, tri, nodes, depth: float, exclude: float):
     p = np.repeat(np.arange(nodes.size), [len(f) for f in found])
     t = np.fromiter((j for f in found for j in f), np.int64, count=p.size)
     pair, gap = np.full(nodes.size, -1, np.int64), np.zeros(nodes.size)
+    kind = np.zeros(nodes.size, np.int64)
     if p.size == 0:
-        return pair, gap
+        return pair, gap, kind
     node = nodes[p]
-    g, nh, lam = _gap(x[node], x[tri[t, 0]], x[tri[t, 1]], x[tri[t, 2]])
+    tn = _unit(np.cross(x[tri[:, 1]] - x[tri[:, 0]], x[tri[:, 2]] - x[tri[:, 0]]))
     own = np.any(tri[t] == node[:, None], axis=1)
     far = np.min(np.linalg.norm(X[tri[t]] - X[node][:, None], axis=2), axis=1) >= exclude
-    ok = (~own & (g <= 0) & (g > -depth) & np.all(lam >= -EDGE, axis=1)
-          & (np.einsum("md,md->m", normals[node], nh) < -0.5)
+    ok = (~own & (np.einsum("md,md->m", normals[node], tn[t]) < -0.5)
           & ((body[node] != body[tri[t, 0]]) | far))
-    p, t, g = p[ok], t[ok], g[ok]
+    p, t, node = p[ok], t[ok], node[ok]
     if p.size == 0:
-        return pair, gap
-    order = np.lexsort((-g, p))                 # per node: the least penetration first
-    p, t, g = p[order], t[order], g[order]
+        return pair, gap, kind
+    d, _, feature = _closest(x[node], x[tri[t, 0]], x[tri[t, 1]], x[tri[t, 2]])
+    pseudo = tn[t].copy()
+    edge = (feature >= 1) & (feature <= 3)
+    across = neighbours[t[edge], feature[edge] - 1]
+    pseudo[edge] = _unit(tn[t[edge]] + np.where((across >= 0)[:, None], tn[across], 0.0))
+    vertex = feature >= 4
+    pseudo[vertex] = vertex_normals(x, tri)[tri[t[vertex], feature[vertex] - 4]]
+    dist = np.linalg.norm(d, axis=1)
+    g = np.where(np.einsum("md,md->m", d, pseudo) < 0, -dist, dist)
+    order = np.lexsort((feature, dist, p))      # per node: the nearest, a face first
+    p, t, g, feature = p[order], t[order], g[order], feature[order]
     first = np.r_[True, p[1:] != p[:-1]]
-    pair[p[first]], gap[p[first]] = t[first], g[first]
-    return pair, gap
+    p, t, g, feature = p[first], t[first], g[first], feature[first]
+    inside = (g < 0) & (g > -depth)
+    pair[p[inside]], gap[p[inside]], kind[p[inside]] = t[inside], g[inside], feature[inside]
+    return pair, gap, kind
 
 
-def _local_residual(y: np.ndarray, k: float) -> np.ndarray:
-    """k g ∇g of pairs whose node and triangle coordinates are y (m, 12): (m, 12)."""
-    g, nh, lam = _gap(y[:, 0:3], y[:, 3:6], y[:, 6:9], y[:, 9:12])
-    grad = np.concatenate([nh, -lam[:, :1] * nh, -lam[:, 1:2] * nh, -lam[:, 2:3] * nh],
-                          axis=1)
+def _local_residual(y: np.ndarray, k: float, sign: np.ndarray, feature: np.ndarray):
+    """k g ∇g of pairs whose node and triangle coordinates are y (m, 12), measured to
+    each pair's closest feature held fixed — the triangle's plane, the line of an edge,
+    a vertex — whose distances are smooth where the clamped closest point is not:
+    (m, 12)."""
+    xp, corners = y[:, 0:3], (y[:, 3:6], y[:, 6:9], y[:, 9:12])
+    g, e, mu = np.zeros(y.shape[0]), np.zeros((y.shape[0], 3)), np.zeros((y.shape[0], 3))
+    face = feature == 0
+    g[face], e[face], mu[face] = _gap(xp[face], *(c[face] for c in corners))
+    for f in range(1, 7):
+        on = feature == f
+        if not on.any():
+            continue
+        if f <= 3:                                  # the line through edge (i, j)
+            i, j = ((0, 1), (1, 2), (2, 0))[f - 1]
+            a, ab = corners[i][on], corners[j][on] - corners[i][on]
+            t = np.einsum("md,md->m", xp[on] - a, ab) / np.einsum("md,md->m", ab, ab)
+            mu[np.flatnonzero(on), i], mu[np.flatnonzero(on), j] = 1.0 - t, t
+            d = xp[on] - a - t[:, None] * ab
+        else:                                       # a vertex
+            mu[np.flatnonzero(on), f - 4] = 1.0
+            d = xp[on] - corners[f - 4][on]
+        dist = np.linalg.norm(d, axis=1)
+        g[on] = sign[on] * dist
+        e[on] = sign[on, None] * np.divide(d, dist[:, None], out=np.zeros_like(d),
+                                           where=dist[:, None] > 0)
+    grad = np.concatenate([e, -mu[:, :1] * e, -mu[:, 1:2] * e, -mu[:, 2:] * e], axis=1)
     return k * g[:, None] * grad
 
 
-def node_triangle_penalty(x, tri, nodes, pair, stiffness: float, ndof: int, step: float):
+def node_triangle_penalty(x, tri, nodes, pair, gap, feature, stiffness: float, ndof: int,
+                          step: float):
     """Penalty residual (ndof,) and tangent triplets of the paired nodes."""
     on = pair >= 0
     R = np.zeros(ndof)
@@ -137,13 +236,14 @@ def node_triangle_penalty(x, tri, nodes, pair, stiffness: float, ndof: int, step
     who = np.column_stack([nodes[on], tri[pair[on]]])                  # (m, 4)
     dofs = (who[:, :, None] * 3 + np.arange(3)).reshape(-1, 12)
     y = x[who].reshape(-1, 12)
-    np.add.at(R, dofs.ravel(), _local_residual(y, stiffness).ravel())
+    sign, feature = np.sign(gap[on]), feature[on]
+    np.add.at(R, dofs.ravel(), _local_residual(y, stiffness, sign, feature).ravel())
     K = np.empty((y.shape[0], 12, 12))
     for j in range(12):
         e = np.zeros(12)
         e[j] = step
-        K[:, :, j] = (_local_residual(y + e, stiffness)
-                      - _local_residual(y - e, stiffness)) / (2 * step)
+        K[:, :, j] = (_local_residual(y + e, stiffness, sign, feature)
+                      - _local_residual(y - e, stiffness, sign, feature)) / (2 * step)
     K = 0.5 * (K + K.transpose(0, 2, 1))        # the Hessian of ½ k g²: symmetric
     rows = np.repeat(dofs, 12, axis=1).ravel()
     cols = np.tile(dofs, (1, 12)).ravel()
