@@ -340,9 +340,10 @@ class _Obstacle(Term):
     linear through the rows (t, d_x, d_y[, d_z]), held outside): lifted, pushed, pulled
     out of a grasp. Gaps and stick points live in the obstacle's own frame, so a node
     stuck to a moving obstacle is carried along. ``history`` keeps, per accepted step,
-    the obstacle's ``offset``, the contact ``force`` on the part (N), the normal force,
-    the friction force, the nodes sticking and slipping and the energy dissipated so far
-    (N·mm) — what a pull-out's holding force is read from (the ``obstacle_force`` metric).
+    the obstacle's ``offset`` and the contact ``force`` on the part (N) — what a
+    pull-out's holding force is read from (the ``obstacle_force`` metric) — and with
+    friction the normal and the friction force, the nodes sticking and slipping and the
+    energy dissipated so far (N·mm).
     """
 
     def __init__(self, stiffness, nodes=None, friction=0.0, tangential_stiffness=None,
@@ -357,29 +358,22 @@ class _Obstacle(Term):
         self.nodes = None if nodes is None else np.asarray(nodes, np.int64)
         self.mu = float(friction)
         self.k_t = float(stiffness if tangential_stiffness is None else tangential_stiffness)
-        self.motion = None if motion is None else np.asarray(motion, float)
-        if self.motion is not None and (self.motion.ndim != 2 or len(self.motion) < 2
-                                        or np.any(np.diff(self.motion[:, 0]) <= 0)):
-            raise UserError("motion must be at least two rows [t, d_x, d_y(, d_z)] with "
-                            "increasing times")
+        try:
+            self.motion = None if motion is None else _motion_rows(motion)
+        except UserError as exc:
+            raise UserError(f"motion {exc.message}") from None
 
     @staticmethod
-    def friction_of(table) -> dict:
+    def contact_fields(table) -> dict:
         """The friction and motion fields of an obstacle's ``[[terms]]`` table."""
         out = dict(friction=table.number("friction", 0.0, nonnegative=True),
                    tangential_stiffness=table.number("tangential_stiffness", None,
                                                      positive=True))
         if "motion" in table:
-            rows = table.raw("motion")
-            if not (isinstance(rows, list) and len(rows) >= 2 and all(
-                    isinstance(r, list) and len(r) == len(rows[0]) in (3, 4) and all(
-                        isinstance(v, (int, float)) and not isinstance(v, bool) for v in r)
-                    for r in rows)):
-                raise table.error("motion", "must be at least two rows [t s, d_x mm, d_y mm"
-                                  "(, d_z mm)] of one length")
-            if any(b[0] <= a[0] for a, b in zip(rows, rows[1:])):
-                raise table.error("motion", "times (first column) must increase")
-            out["motion"] = rows
+            try:
+                out["motion"] = _motion_rows(table.raw("motion"))
+            except UserError as exc:
+                raise table.error("motion", exc.message) from None
         return out
 
     @property
@@ -422,14 +416,17 @@ class _Obstacle(Term):
     def node_gaps(self, u, t=0.0):
         return self.nodes, self.gaps(u, t)
 
-    def _friction(self, u, t):
-        """(nodes in contact, their tangential forces on the part, tangents, slipping)."""
-        x = self._positions(u, t)
-        g, n, H = self._gap(x)
+    def _friction_at(self, x, g, n, H):
+        """(nodes in contact, their tangential forces on the part, tangents, slipping) at
+        the listed nodes' positions x in the obstacle's frame and their gaps."""
         on = g <= 0
         f_t, K, slip = node_friction(g[on], n[on], H[on], x[on] - self.stick[on], self.k,
                                      self.k_t, self.mu)
         return self.nodes[on], f_t, K, slip
+
+    def _friction(self, u, t):
+        x = self._positions(u, t)
+        return self._friction_at(x, *self._gap(x))
 
     def evaluate(self, u, t):
         x = self._positions(u, t)
@@ -446,7 +443,7 @@ class _Obstacle(Term):
             vals = vals * np.repeat(k, self.dim * self.dim)
         if self.mu == 0:
             return R, rows, cols, vals
-        nodes, f_t, K, _ = self._friction(u, t)
+        nodes, f_t, K, _ = self._friction_at(x, g, n, H)
         R.reshape(-1, self.dim)[nodes] -= f_t
         dofs = nodes[:, None] * self.dim + np.arange(self.dim)[None]
         return (R, np.concatenate([rows, np.repeat(dofs, self.dim, axis=1).ravel()]),
@@ -454,18 +451,21 @@ class _Obstacle(Term):
                 np.concatenate([vals, K.ravel()]))
 
     def commit(self, u, t):
-        x = self._positions(u, t)
-        g, n, H = self._gap(x)
-        force = -self.evaluate(u, t)[0].reshape(-1, self.dim).sum(axis=0)
-        entry = dict(time=float(t), offset=self.offset(t), force=force,
-                     normal_force=float(np.sum(self.k * np.maximum(-g, 0.0))))
-        if self.mu > 0:
-            nodes, f_t, _, slip = self._friction(u, t)
+        entry = dict(time=float(t), offset=self.offset(t))
+        if self.mu == 0:              # (the foundation floor's force is its own evaluate's)
+            entry["force"] = -self.evaluate(u, t)[0].reshape(-1, self.dim).sum(axis=0)
+        else:                         # nodal contact: normal plus friction, one state
+            x = self._positions(u, t)
+            g, n, H = self._gap(x)
+            nodes, f_t, _, slip = self._friction_at(x, g, n, H)
+            p = self.k * np.maximum(-g, 0.0)
             self.stick, slid = friction_return(g, n, H, x, self.stick, self.k, self.k_t,
                                                self.mu)
-            self.dissipated += float(np.sum(self.mu * self.k * np.maximum(-g, 0.0) * slid))
-            entry.update(friction_force=f_t.sum(axis=0), sticking=nodes[~slip],
-                         slipping=nodes[slip], dissipated=self.dissipated)
+            self.dissipated += float(np.sum(self.mu * p * slid))
+            entry.update(force=(p[:, None] * n).sum(axis=0) + f_t.sum(axis=0),
+                         normal_force=float(p.sum()), friction_force=f_t.sum(axis=0),
+                         sticking=nodes[~slip], slipping=nodes[slip],
+                         dissipated=self.dissipated)
         self.history.append(entry)
 
     def energy(self, u, t):
@@ -516,6 +516,21 @@ class _Obstacle(Term):
         return out
 
 
+def _motion_rows(rows) -> np.ndarray:
+    """An obstacle's ``motion`` as an array (k, 1 + dim): at least two rows [t, d_x, d_y
+    (, d_z)] of one length, times increasing (the error says what, its caller where)."""
+    if not (isinstance(rows, (list, tuple, np.ndarray)) and len(rows) >= 2 and all(
+            isinstance(r, (list, tuple, np.ndarray)) and len(r) == len(rows[0]) in (3, 4)
+            and all(isinstance(v, (int, float, np.number)) and not isinstance(v, bool)
+                    for v in r) for r in rows)):
+        raise UserError("must be at least two rows [t s, d_x mm, d_y mm(, d_z mm)] of one "
+                        "length")
+    motion = np.asarray(rows, float)
+    if np.any(np.diff(motion[:, 0]) <= 0):
+        raise UserError("times (first column) must increase")
+    return motion
+
+
 class RigidPlane(_Obstacle):
     """A rigid half-space {x : (x − p)·n ≥ 0}: gap g = (X + u − p)·n, tangent k n nᵀ;
     frictionless or with Coulomb friction (``friction``, :class:`_Obstacle`).
@@ -545,7 +560,7 @@ class RigidPlane(_Obstacle):
             raise table.error("nodes", "is for stiffness; a foundation acts on the whole "
                               "boundary facing the floor")
         nodes = select_nodes(table, "nodes") if "nodes" in table else None
-        friction = cls.friction_of(table)
+        friction = cls.contact_fields(table)
         for key in ("friction", "motion"):
             if k_f is not None and key in table:
                 raise table.error(key, "is for stiffness (nodal contact); a foundation "
@@ -738,7 +753,7 @@ class RigidCylinder(_Obstacle):
         if axis is not None and not np.any(axis):
             raise table.error("axis", "must not be the zero vector")
         nodes = select_nodes(table, "nodes") if "nodes" in table else None
-        friction = cls.friction_of(table)
+        friction = cls.contact_fields(table)
         table.finish()
         return cls(center, radius, k, axis, nodes, **friction)
 

@@ -65,22 +65,25 @@ def boundary_triangles(mesh) -> np.ndarray:
     tri = np.concatenate([mesh.conn[e][local[f]] for e, f in zip(element, face)])
     owner = np.repeat(element, [len(local[f]) for f in face])
     X = mesh.X
-    n = np.cross(X[tri[:, 1]] - X[tri[:, 0]], X[tri[:, 2]] - X[tri[:, 0]])
+    n = _area_vectors(X, tri)
     inward = X[mesh.conn].mean(axis=1)[owner] - X[tri].mean(axis=1)
     flip = np.einsum("td,td->t", n, inward) > 0
     tri[flip] = tri[flip][:, [0, 2, 1]]
     return np.ascontiguousarray(tri, dtype=np.int64)
 
 
-def node_normals(x: np.ndarray, tri: np.ndarray) -> np.ndarray:
+def _area_vectors(x: np.ndarray, tri: np.ndarray) -> np.ndarray:
+    """(x_b − x_a) × (x_c − x_a) of every triangle: outward, twice its area long."""
+    return np.cross(x[tri[:, 1]] - x[tri[:, 0]], x[tri[:, 2]] - x[tri[:, 0]])
+
+
+def node_normals(tri: np.ndarray, area: np.ndarray, n_nodes: int) -> np.ndarray:
     """Outward unit normals at the nodes (nn, 3): the area-weighted mean of their
-    triangles' (zero for a node on no triangle)."""
-    n = np.cross(x[tri[:, 1]] - x[tri[:, 0]], x[tri[:, 2]] - x[tri[:, 0]])
-    out = np.zeros_like(x)
+    triangles' (``area``: :func:`_area_vectors`; zero for a node on no triangle)."""
+    out = np.zeros((n_nodes, 3))
     for k in range(3):
-        np.add.at(out, tri[:, k], n)
-    norm = np.linalg.norm(out, axis=1)
-    return np.divide(out, norm[:, None], out=np.zeros_like(out), where=norm[:, None] > 0)
+        np.add.at(out, tri[:, k], area)
+    return _unit(out)
 
 
 def _gap(xp, xa, xb, xc):
@@ -138,11 +141,11 @@ def _closest(xp, xa, xb, xc):
     return xp - c, mu, feature
 
 
-def vertex_normals(x: np.ndarray, tri: np.ndarray) -> np.ndarray:
-    """Angle-weighted outward normals at the nodes (nn, 3): with them the sign of the
-    distance to the closest vertex is the side of the surface (Bærentzen & Aanæs)."""
+def vertex_normals(x: np.ndarray, tri: np.ndarray, n: np.ndarray) -> np.ndarray:
+    """Angle-weighted outward normals at the nodes (nn, 3) from the triangles' unit
+    normals n: with them the sign of the distance to the closest vertex is the side of
+    the surface (Bærentzen & Aanæs)."""
     out = np.zeros_like(x)
-    n = _unit(np.cross(x[tri[:, 1]] - x[tri[:, 0]], x[tri[:, 2]] - x[tri[:, 0]]))
     for k in range(3):
         u = _unit(x[tri[:, (k + 1) % 3]] - x[tri[:, k]])
         v = _unit(x[tri[:, (k + 2) % 3]] - x[tri[:, k]])
@@ -158,7 +161,8 @@ def node_triangle_pairs(x, X, body, tri, neighbours, nodes, depth: float, exclud
     vertex), negative behind the surface by that feature's pseudo-normal, so it is
     continuous as a node slides over an edge."""
     from scipy.spatial import cKDTree      # here: loading the plugins must stay cheap
-    normals = node_normals(x, tri)
+    area = _area_vectors(x, tri)
+    normals, tn = node_normals(tri, area, x.shape[0]), _unit(area)
     centroid = x[tri].mean(axis=1)
     reach = float(np.linalg.norm(x[tri] - centroid[:, None], axis=2).max()) + depth
     found = cKDTree(centroid).query_ball_point(x[nodes], reach)
@@ -169,7 +173,6 @@ def node_triangle_pairs(x, X, body, tri, neighbours, nodes, depth: float, exclud
     if p.size == 0:
         return pair, gap, kind
     node = nodes[p]
-    tn = _unit(np.cross(x[tri[:, 1]] - x[tri[:, 0]], x[tri[:, 2]] - x[tri[:, 0]]))
     own = np.any(tri[t] == node[:, None], axis=1)
     far = np.min(np.linalg.norm(X[tri[t]] - X[node][:, None], axis=2), axis=1) >= exclude
     ok = (~own & (np.einsum("md,md->m", normals[node], tn[t]) < -0.5)
@@ -183,7 +186,7 @@ def node_triangle_pairs(x, X, body, tri, neighbours, nodes, depth: float, exclud
     across = neighbours[t[edge], feature[edge] - 1]
     pseudo[edge] = _unit(tn[t[edge]] + np.where((across >= 0)[:, None], tn[across], 0.0))
     vertex = feature >= 4
-    pseudo[vertex] = vertex_normals(x, tri)[tri[t[vertex], feature[vertex] - 4]]
+    pseudo[vertex] = vertex_normals(x, tri, tn)[tri[t[vertex], feature[vertex] - 4]]
     dist = np.linalg.norm(d, axis=1)
     g = np.where(np.einsum("md,md->m", d, pseudo) < 0, -dist, dist)
     order = np.lexsort((feature, dist, p))      # per node: the nearest, a face first
