@@ -66,7 +66,7 @@ from fourdp.errors import UserError
 from fourdp.fe.contact import (bodies, boundary_edges, boundary_node_segments,
                                boundary_segments, cylinder_gap, friction_return,
                                node_friction, node_obstacle, node_segment_pairs,
-                               node_segment_penalty, plane_gap)
+                               node_segment_penalty, plane_gap, wall_thickness)
 from fourdp.fe.contact3d import (boundary_triangles, node_triangle_pairs,
                                  node_triangle_penalty, triangle_neighbours)
 from fourdp.fe.terms import Term
@@ -824,8 +824,9 @@ class SelfContact(Term):
 
     ``exclude`` (mm): segments closer than this to a node in the as-printed shape are never
     its partners (the node's own and neighbouring segments, the opposite face of a thin
-    strip), on the same body only — default 1.5 × the thickness (the thinnest body's y
-    extent); ``depth`` (mm): the deepest penetration still recognised as contact (default
+    strip), on the same body only — default 1.5 × the thickness (the thinnest wall as
+    printed, :func:`~fourdp.fe.contact.wall_thickness`; a block's height only where no wall
+    is thin); ``depth`` (mm): the deepest penetration still recognised as contact (default
     half the thickness); a node deeper than that has passed through. Contact between two
     bodies of one mesh (two fingers) is self-contact too.
     """
@@ -867,10 +868,11 @@ class SelfContact(Term):
         if mesh.dim == 2:
             self.adjacent = np.ascontiguousarray(adjacent[keep])
         self.body = bodies(mesh)
-        thickness = min(float(np.ptp(mesh.X[self.body == b, 1]))
-                        for b in range(self.body.max() + 1))
+        thickness = wall_thickness(mesh.X, self.tri if mesh.dim == 3 else self.seg) or \
+            min(float(np.ptp(mesh.X[self.body == b, 1])) for b in range(self.body.max() + 1))
         self.exclude_mm = float(self.exclude) if self.exclude else 1.5 * thickness
         self.depth_mm = float(self.depth) if self.depth else 0.5 * thickness
+        self.restart()
 
     def pairs(self, u):
         """(segment (nb,), gap (nb,)) of each probing boundary node; segment −1: none (3D:
@@ -884,9 +886,17 @@ class SelfContact(Term):
                            self.exclude_mm, pair, gap)
         return pair, gap
 
+    def restart(self):
+        """A run starts with no node held to a triangle (3D, :func:`node_triangle_pairs`)."""
+        if self.dim == 3:
+            self.held = np.full(self.nodes.size, -1, np.int64)
+
     def _pairs3(self, u):
-        return node_triangle_pairs(self.X + u.reshape(-1, 3), self.X, self.body, self.tri,
-                                   self.neighbours, self.nodes, self.depth_mm, self.exclude_mm)
+        out = node_triangle_pairs(self.X + u.reshape(-1, 3), self.X, self.body, self.tri,
+                                  self.neighbours, self.nodes, self.depth_mm, self.exclude_mm,
+                                  self.held)
+        self.held = out[0]
+        return out
 
     def evaluate(self, u, t):
         if self.dim == 3:

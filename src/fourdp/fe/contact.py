@@ -14,8 +14,8 @@ quadratically once the set of nodes in contact settles):
     (segments between consecutive boundary nodes, oriented with the body on their left),
     g = ((x_p − x_a) × (x_b − x_a)) / |x_b − x_a|, negative inside. A node is paired with
     the segment it penetrates least among those that (i) it projects onto, (ii) it lies
-    less than ``depth`` behind, (iii) faces it (outward normals more than 120° apart)
-    and (iv) were at least ``exclude`` mm away in the as-printed shape if on the same
+    less than ``depth`` behind, (iii) faces it (the outward normal of one of the node's
+    two segments more than 120° from its own) and (iv) were at least ``exclude`` mm away in the as-printed shape if on the same
     body — which drops a node's own and neighbouring segments and the opposite face of a
     thin strip; two bodies of one mesh (two fingers) are never excluded. Candidates come
     from a uniform grid of segment midpoints (cell ≥ half the longest segment + depth, so
@@ -222,6 +222,26 @@ def bodies(mesh) -> np.ndarray:
     return connected_components(graph, directed=False)[1].astype(np.int64)
 
 
+def wall_thickness(X: np.ndarray, facets: np.ndarray) -> float | None:
+    """The thinnest wall of a part as printed (mm): the least distance between the
+    centres of two boundary facets (segments, triangles; oriented, normal out) whose
+    normals are more than 120° apart — a strip's top facet and the bottom one below it.
+    None when no facet has an opposed one among its 32 nearest (a thick block). A body's
+    extent would not do: a strip printed onto a fixed block is as tall as the block."""
+    from scipy.spatial import cKDTree      # here: loading the plugins must stay cheap
+    corners = X[facets]
+    centre = corners.mean(axis=1)
+    if X.shape[1] == 2:
+        d = corners[:, 1] - corners[:, 0]
+        normal = np.column_stack([d[:, 1], -d[:, 0]])
+    else:
+        normal = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
+    normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+    dist, near = cKDTree(centre).query(centre, k=min(33, len(centre)))
+    opposed = np.einsum("fd,fkd->fk", normal, normal[near]) < -FACING
+    return float(dist[opposed].min()) if opposed.any() else None
+
+
 def boundary_node_segments(seg: np.ndarray, n_nodes: int):
     """Boundary nodes (nb,) and, for each, its two adjacent segments (nb, 2): the one
     that ends at it and the one that starts at it (a closed boundary has both)."""
@@ -235,9 +255,11 @@ def boundary_node_segments(seg: np.ndarray, n_nodes: int):
 
 # --- node-to-segment self-contact (numba) ---------------------------------------------
 
-#: a node faces a segment when the angle between its outward normal and the segment's is
-#: more than 120° (cos < −0.5): a tip's end face meeting a face it slides along passes,
-#: the face seen through the strip's thickness at right angles does not
+#: a node faces a segment (triangle) when the angle between the outward normal of one of
+#: its own segments (triangles) and the segment's is more than 120° (cos < −0.5): a tip's
+#: end face meeting a face it slides along passes, the face seen through the strip's
+#: thickness at right angles does not; a corner node faces what either of its faces does
+#: (a mean normal flickers about the threshold as a corner rolls over a face)
 FACING = 0.5
 
 
@@ -311,14 +333,11 @@ def node_segment_pairs(x, X, body, seg, nodes, adjacent, depth, exclude, pair, g
         p = nodes[k]
         pair[k] = -1
         gap[k] = 0.0
-        # the node's outward normal: the sum of its adjacent segments' normals
-        m0, m1 = 0.0, 0.0
+        # the node's outward normals: its adjacent segments'
+        m = np.zeros((2, 2))
         for j in range(2):
             if adjacent[k, j] >= 0:
-                a0, a1 = _outward(x, seg, adjacent[k, j])
-                m0 += a0
-                m1 += a1
-        mlen = np.sqrt(m0 * m0 + m1 * m1)
+                m[j, 0], m[j, 1] = _outward(x, seg, adjacent[k, j])
         c0 = int(np.floor((x[p, 0] - lo0) / cell))
         c1 = int(np.floor((x[p, 1] - lo1) / cell))
         best = -np.inf
@@ -339,7 +358,9 @@ def node_segment_pairs(x, X, body, seg, nodes, adjacent, depth, exclude, pair, g
                     g = (w0 * t1 - w1 * t0) / np.sqrt(L2)
                     if g >= 0.0 or g <= -depth or g <= best:
                         continue
-                    if m0 * t1 - m1 * t0 >= -FACING * mlen * np.sqrt(L2):   # not facing
+                    L = np.sqrt(L2)        # facing: one of the node's segments opposed
+                    if min(m[0, 0] * t1 - m[0, 1] * t0, m[1, 0] * t1 - m[1, 1] * t0) \
+                            >= -FACING * L:
                         continue
                     if body[p] == body[a] and _point_segment_distance(
                             X[p, 0], X[p, 1], X[a, 0], X[a, 1], X[b, 0], X[b, 1]) < exclude:

@@ -3,8 +3,9 @@
 The boundary of a hex mesh (faces that belong to one element) is cut along each face's
 node grid into triangles (hex8: 2 a face, hex27: 8), each oriented with its normal out
 of the part. A probing boundary node x_p is compared with the triangles near it that
-(i) face it (the node's outward normal, area-weighted over its own triangles, more than
-120° from the triangle's) and (ii) were at least ``exclude`` mm away in the as-printed
+(i) face it (one of the node's own triangles more than 120° from it — an end face's
+edge node faces the end face it closes onto, however much larger its top-face triangles
+are, whose area-weighted mean normal would not) and (ii) were at least ``exclude`` mm away in the as-printed
 shape if on the same body; the nearest one's closest point c — on its face, an edge or
 a vertex — gives the gap g = ±|x_p − c|, negative behind the surface by that feature's
 pseudo-normal (the face's normal, the mean of an edge's two faces', a vertex's
@@ -26,12 +27,18 @@ from __future__ import annotations
 
 import numpy as np
 
+from numba import njit
+
 from ..errors import UserError
+from .contact import FACING
 
 #: a projection this little outside a triangle (barycentric) still counts as on its face:
 #: a node level with a face's edge (a strip's side) must not switch between the plane's
 #: distance and the edge's by round-off, whose Hessians differ
 ON_EDGE = 1e-4
+#: a node in contact keeps its triangle while its projection is this little outside it
+#: (barycentric) and the two are within ~8° of parallel (a faceted face, not an edge)
+HOLD, HOLD_COS = 0.1, 0.99
 
 
 def boundary_triangles(mesh) -> np.ndarray:
@@ -77,13 +84,15 @@ def _area_vectors(x: np.ndarray, tri: np.ndarray) -> np.ndarray:
     return np.cross(x[tri[:, 1]] - x[tri[:, 0]], x[tri[:, 2]] - x[tri[:, 0]])
 
 
-def node_normals(tri: np.ndarray, area: np.ndarray, n_nodes: int) -> np.ndarray:
-    """Outward unit normals at the nodes (nn, 3): the area-weighted mean of their
-    triangles' (``area``: :func:`_area_vectors`; zero for a node on no triangle)."""
-    out = np.zeros((n_nodes, 3))
-    for k in range(3):
-        np.add.at(out, tri[:, k], area)
-    return _unit(out)
+def node_triangles(tri: np.ndarray, n_nodes: int) -> np.ndarray:
+    """The triangles each node is a corner of (nn, most), padded with −1."""
+    node = tri.ravel()
+    order = np.argsort(node, kind="stable")
+    count = np.bincount(node, minlength=n_nodes)
+    slot = np.arange(node.size) - np.repeat(np.cumsum(count) - count, count)
+    out = np.full((n_nodes, max(int(count.max()), 1)), -1, np.int64)
+    out[node[order], slot] = order // 3
+    return out
 
 
 def _gap(xp, xa, xb, xc):
@@ -117,11 +126,10 @@ def _unit(v):
     return np.divide(v, n, out=np.zeros_like(v), where=n > 0)
 
 
-def _closest(xp, xa, xb, xc):
+def _closest(xp, xa, xb, xc, lam):
     """The closest points of triangles to points: x_p − c (m, 3), the barycentric
     coordinates of c (m, 3) and its feature (m,): 0 the face, 1–3 the edges ab, bc, ca,
-    4–6 the vertices a, b, c."""
-    _, _, lam = _gap(xp, xa, xb, xc)
+    4–6 the vertices a, b, c (``lam``: the projections' barycentric coordinates)."""
     mu = lam.copy()
     feature = np.zeros(xp.shape[0], np.int64)
     outside = ~np.all(lam >= -ON_EDGE, axis=1)
@@ -154,33 +162,48 @@ def vertex_normals(x: np.ndarray, tri: np.ndarray, n: np.ndarray) -> np.ndarray:
     return _unit(out)
 
 
-def node_triangle_pairs(x, X, body, tri, neighbours, nodes, depth: float, exclude: float):
+def node_triangle_pairs(x, X, body, tri, neighbours, nodes, depth: float, exclude: float,
+                        held=None):
     """(triangle, gap, feature) (nb,) of each probing node (triangle −1: none; feature as
     :func:`_closest`'s). The gap is
     the signed distance to the nearest candidate triangle's closest point (face, edge or
     vertex), negative behind the surface by that feature's pseudo-normal, so it is
-    continuous as a node slides over an edge."""
+    continuous as a node slides over an edge.
+
+    ``held`` (nb,): each node's triangle of the last search (−1: none). A node in contact
+    keeps it, measured to its plane, while its projection is within ``HOLD`` of it and
+    it is as good as parallel to the nearest (``HOLD_COS``): where a node presses onto a
+    vertex of a faceted face the nearest triangle flips with every Newton iterate
+    between planes a hair apart, and Newton cycles without end."""
     from scipy.spatial import cKDTree      # here: loading the plugins must stay cheap
-    area = _area_vectors(x, tri)
-    normals, tn = node_normals(tri, area, x.shape[0]), _unit(area)
+    tn = _unit(_area_vectors(x, tri))
     centroid = x[tri].mean(axis=1)
     reach = float(np.linalg.norm(x[tri] - centroid[:, None], axis=2).max()) + depth
-    found = cKDTree(centroid).query_ball_point(x[nodes], reach)
-    p = np.repeat(np.arange(nodes.size), [len(f) for f in found])
-    t = np.fromiter((j for f in found for j in f), np.int64, count=p.size)
+    near = cKDTree(x[nodes]).sparse_distance_matrix(cKDTree(centroid), reach,
+                                                     output_type="ndarray")
+    p, t = near["i"].astype(np.int64), near["j"].astype(np.int64)
     pair, gap = np.full(nodes.size, -1, np.int64), np.zeros(nodes.size)
     kind = np.zeros(nodes.size, np.int64)
-    if p.size == 0:
-        return pair, gap, kind
     node = nodes[p]
-    own = np.any(tri[t] == node[:, None], axis=1)
+    # as printed, a body's own neighbourhood (its triangles and the opposite face of a
+    # thin part) is no partner: most candidates go here, before the costlier tests
+    other = body[node] != body[tri[t, 0]]
+    Xc = X[tri].mean(axis=1)
+    R = float(np.linalg.norm(X[tri] - Xc[:, None], axis=2).max())
+    maybe = other | (np.linalg.norm(Xc[t] - X[node], axis=1) >= exclude - R)  # cheap bound
+    p, t, node, other = p[maybe], t[maybe], node[maybe], other[maybe]
     far = np.min(np.linalg.norm(X[tri[t]] - X[node][:, None], axis=2), axis=1) >= exclude
-    ok = (~own & (np.einsum("md,md->m", normals[node], tn[t]) < -0.5)
-          & ((body[node] != body[tri[t, 0]]) | far))
+    ok = other | far
+    p, t, node = p[ok], t[ok], node[ok]
+    mine = node_triangles(tri, x.shape[0])[node]                     # (m, most)
+    facing = np.where(mine >= 0, np.einsum("mkd,md->mk", tn[mine], tn[t]), 1.0).min(axis=1)
+    ok = ~np.any(tri[t] == node[:, None], axis=1) & (facing < -FACING)
     p, t, node = p[ok], t[ok], node[ok]
     if p.size == 0:
         return pair, gap, kind
-    d, _, feature = _closest(x[node], x[tri[t, 0]], x[tri[t, 1]], x[tri[t, 2]])
+    corners = (x[tri[t, 0]], x[tri[t, 1]], x[tri[t, 2]])
+    plane, _, lam = _gap(x[node], *corners)
+    d, _, feature = _closest(x[node], *corners, lam)
     pseudo = tn[t].copy()
     edge = (feature >= 1) & (feature <= 3)
     across = neighbours[t[edge], feature[edge] - 1]
@@ -190,42 +213,83 @@ def node_triangle_pairs(x, X, body, tri, neighbours, nodes, depth: float, exclud
     dist = np.linalg.norm(d, axis=1)
     g = np.where(np.einsum("md,md->m", d, pseudo) < 0, -dist, dist)
     order = np.lexsort((feature, dist, p))      # per node: the nearest, a face first
-    p, t, g, feature = p[order], t[order], g[order], feature[order]
-    first = np.r_[True, p[1:] != p[:-1]]
+    p, t, g, feature, plane, lam = (a[order] for a in (p, t, g, feature, plane, lam))
+    first = np.flatnonzero(np.r_[True, p[1:] != p[:-1]])
+    if held is not None:
+        count = np.diff(np.r_[first, p.size])
+        nearest, in_contact = np.repeat(t[first], count), np.repeat(g[first] < 0, count)
+        keep = np.flatnonzero((t == held[p]) & in_contact & (lam.min(axis=1) >= -HOLD)
+                              & (plane < 0) & (plane > -depth)
+                              & (np.einsum("md,md->m", tn[t], tn[nearest]) > HOLD_COS))
+        slot = np.searchsorted(first, keep, side="right") - 1
+        first[slot] = keep
+        g[keep], feature[keep] = plane[keep], 0
     p, t, g, feature = p[first], t[first], g[first], feature[first]
     inside = (g < 0) & (g > -depth)
     pair[p[inside]], gap[p[inside]], kind[p[inside]] = t[inside], g[inside], feature[inside]
     return pair, gap, kind
 
 
-def _local_residual(y: np.ndarray, k: float, sign: np.ndarray, feature: np.ndarray):
-    """k g ∇g of pairs whose node and triangle coordinates are y (m, 12), measured to
-    each pair's closest feature held fixed — the triangle's plane, the line of an edge,
-    a vertex — whose distances are smooth where the clamped closest point is not:
-    (m, 12)."""
-    xp, corners = y[:, 0:3], (y[:, 3:6], y[:, 6:9], y[:, 9:12])
-    g, e, mu = np.zeros(y.shape[0]), np.zeros((y.shape[0], 3)), np.zeros((y.shape[0], 3))
-    face = feature == 0
-    g[face], e[face], mu[face] = _gap(xp[face], *(c[face] for c in corners))
-    for f in range(1, 7):
-        on = feature == f
-        if not on.any():
-            continue
-        if f <= 3:                                  # the line through edge (i, j)
-            i, j = ((0, 1), (1, 2), (2, 0))[f - 1]
-            a, ab = corners[i][on], corners[j][on] - corners[i][on]
-            t = np.einsum("md,md->m", xp[on] - a, ab) / np.einsum("md,md->m", ab, ab)
-            mu[np.flatnonzero(on), i], mu[np.flatnonzero(on), j] = 1.0 - t, t
-            d = xp[on] - a - t[:, None] * ab
+@njit(cache=True)
+def _pair_residual(y, k, sign, feature, out):
+    """k g ∇g (12,) of one pair whose node and triangle coordinates are y (12,), measured
+    to its closest feature held fixed — the triangle's plane, the line of an edge, a
+    vertex — whose distances are smooth where the clamped closest point is not."""
+    mu = np.zeros(3)
+    d = np.empty(3)
+    if feature == 0:                                # the plane, barycentric μ of the foot
+        ab, ac = y[6:9] - y[3:6], y[9:12] - y[3:6]
+        n = np.array([ab[1] * ac[2] - ab[2] * ac[1], ab[2] * ac[0] - ab[0] * ac[2],
+                      ab[0] * ac[1] - ab[1] * ac[0]])
+        area2 = np.sqrt(np.sum(n * n))
+        n /= area2
+        g = np.sum((y[0:3] - y[3:6]) * n)
+        q = y[0:3] - g * n
+        for v in range(3):                          # μ_v: the sub-triangle opposite v
+            p1, p2 = y[3 + 3 * ((v + 1) % 3):6 + 3 * ((v + 1) % 3)] - q, \
+                y[3 + 3 * ((v + 2) % 3):6 + 3 * ((v + 2) % 3)] - q
+            mu[v] = ((p1[1] * p2[2] - p1[2] * p2[1]) * n[0] + (p1[2] * p2[0] - p1[0] * p2[2])
+                     * n[1] + (p1[0] * p2[1] - p1[1] * p2[0]) * n[2]) / area2
+        e = n
+    else:
+        if feature <= 3:                            # the line through edge (i, j)
+            i = feature - 1
+            j = (i + 1) % 3
+            a, ab = y[3 + 3 * i:6 + 3 * i], y[3 + 3 * j:6 + 3 * j] - y[3 + 3 * i:6 + 3 * i]
+            t = np.sum((y[0:3] - a) * ab) / np.sum(ab * ab)
+            mu[i], mu[j] = 1.0 - t, t
+            d[:] = y[0:3] - a - t * ab
         else:                                       # a vertex
-            mu[np.flatnonzero(on), f - 4] = 1.0
-            d = xp[on] - corners[f - 4][on]
-        dist = np.linalg.norm(d, axis=1)
-        g[on] = sign[on] * dist
-        e[on] = sign[on, None] * np.divide(d, dist[:, None], out=np.zeros_like(d),
-                                           where=dist[:, None] > 0)
-    grad = np.concatenate([e, -mu[:, :1] * e, -mu[:, 1:2] * e, -mu[:, 2:] * e], axis=1)
-    return k * g[:, None] * grad
+            v = feature - 4
+            mu[v] = 1.0
+            d[:] = y[0:3] - y[3 + 3 * v:6 + 3 * v]
+        dist = np.sqrt(np.sum(d * d))
+        g = sign * dist
+        e = sign * d / dist if dist > 0.0 else np.zeros(3)
+    for c in range(3):
+        out[c] = k * g * e[c]
+        for v in range(3):
+            out[3 + 3 * v + c] = -k * g * mu[v] * e[c]
+
+
+@njit(cache=True)
+def _pairs_penalty(y, k, sign, feature, step, R, K):
+    """Each pair's residual R (m, 12) and its tangent K (m, 12, 12): central differences
+    of the residual, symmetrised (the Hessian of ½ k g²)."""
+    plus, minus = np.empty(12), np.empty(12)
+    for m in range(y.shape[0]):
+        _pair_residual(y[m], k, sign[m], feature[m], R[m])
+        z = y[m].copy()
+        for j in range(12):
+            z[j] = y[m, j] + step
+            _pair_residual(z, k, sign[m], feature[m], plus)
+            z[j] = y[m, j] - step
+            _pair_residual(z, k, sign[m], feature[m], minus)
+            z[j] = y[m, j]
+            K[m, :, j] = (plus - minus) / (2.0 * step)
+        for i in range(12):
+            for j in range(i):
+                K[m, i, j] = K[m, j, i] = 0.5 * (K[m, i, j] + K[m, j, i])
 
 
 def node_triangle_penalty(x, tri, nodes, pair, gap, feature, stiffness: float, ndof: int,
@@ -239,15 +303,9 @@ def node_triangle_penalty(x, tri, nodes, pair, gap, feature, stiffness: float, n
     who = np.column_stack([nodes[on], tri[pair[on]]])                  # (m, 4)
     dofs = (who[:, :, None] * 3 + np.arange(3)).reshape(-1, 12)
     y = x[who].reshape(-1, 12)
-    sign, feature = np.sign(gap[on]), feature[on]
-    np.add.at(R, dofs.ravel(), _local_residual(y, stiffness, sign, feature).ravel())
-    K = np.empty((y.shape[0], 12, 12))
-    for j in range(12):
-        e = np.zeros(12)
-        e[j] = step
-        K[:, :, j] = (_local_residual(y + e, stiffness, sign, feature)
-                      - _local_residual(y - e, stiffness, sign, feature)) / (2 * step)
-    K = 0.5 * (K + K.transpose(0, 2, 1))        # the Hessian of ½ k g²: symmetric
+    R_pair, K = np.empty((y.shape[0], 12)), np.empty((y.shape[0], 12, 12))
+    _pairs_penalty(y, float(stiffness), np.sign(gap[on]), feature[on], float(step), R_pair, K)
+    np.add.at(R, dofs.ravel(), R_pair.ravel())
     rows = np.repeat(dofs, 12, axis=1).ravel()
     cols = np.tile(dofs, (1, 12)).ravel()
     return R, rows, cols, K.ravel()
