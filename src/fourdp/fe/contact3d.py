@@ -19,9 +19,11 @@ difference of that residual pair by pair, measured to the pair's feature held fi
 (its plane, its edge's line, its vertex: smooth where the clamped closest point is not;
 12 × 12 blocks, step 1e-7 of the part's size), exact to ~1e-8 of its entries.
 
-Verified term by term (tests/test_self_contact_3d.py). Not yet: a whole 3D strip
-curling into itself — where the Fig. 2(b) ring's end faces meet, Newton's iterates run
-away from a first contact of 1e-3 mm (see the README).
+A node in contact keeps its triangle (``held``) while it stays near it and the two
+planes are parallel, so that Newton does not cycle between the facets at a vertex.
+
+Verified term by term and on a whole run against 2D plane strain
+(tests/test_self_contact_3d.py).
 """
 from __future__ import annotations
 
