@@ -586,11 +586,12 @@ class ObstacleForce(fourdp.Metric):
                             "term to measure", field="term")
         return found[0]
 
-    def evaluate(self, positions, model):
+    def _held(self, model):
+        """(obstacle, the unit direction it is held against, the force it carries along
+        it at every accepted step)."""
         obstacle = self._obstacle(model)
-        nt = np.asarray(positions).shape[0] if np.ndim(positions) == 3 else 1
         if not obstacle.history:
-            raise UserError("obstacle_force reads the run's history: measure it right "
+            raise UserError(f"{self.name} reads the run's history: measure it right "
                             "after an implicit simulation", field="name")
         if self.direction is not None:
             d = self.direction[: model.mesh.dim]
@@ -600,8 +601,17 @@ class ObstacleForce(fourdp.Metric):
             raise UserError("give direction = [...]: the obstacle does not move, so there "
                             "is no motion to resist", field="direction")
         d = d / np.linalg.norm(d)
-        carried = [-float(e["force"] @ d) for e in obstacle.history]    # on the obstacle
-        return np.full(nt, max(carried) if self.reduce == "max" else carried[-1])
+        return obstacle, d, np.array([-float(e["force"] @ d) for e in obstacle.history])
+
+    def evaluate(self, positions, model):
+        nt = np.asarray(positions).shape[0] if np.ndim(positions) == 3 else 1
+        obstacle, d, carried = self._held(model)
+        step = int(np.argmax(carried)) if self.reduce == "max" else -1
+        return np.full(nt, self._at(obstacle.history[step], d, carried[step]))
+
+    def _at(self, entry: dict, d: np.ndarray, carried: float) -> float:
+        """The value at one accepted step (``entry``: the obstacle's history there)."""
+        return carried
 
     def gradient(self, positions, model):
         raise UserError("obstacle_force depends on the run's history, not on the final "
@@ -609,7 +619,45 @@ class ObstacleForce(fourdp.Metric):
                         field="name")
 
 
+class ObstacleTravel(ObstacleForce):
+    """How far the obstacle had moved against the hold (mm) at the step where the held
+    force peaked (``reduce = "max"``) or at the end: a grasp's give before it lets go."""
+
+    name = "obstacle_travel"
+    unit = "mm"
+    description = "u: the obstacle's travel against the hold at the peak holding force or final"
+
+    def _at(self, entry, d, carried):
+        return float(-np.asarray(entry["offset"])[: d.size] @ d)
+
+
+class ObstacleNormalForce(ObstacleForce):
+    """The total normal contact force on the obstacle (N) at the peak holding force or at
+    the end: how hard the fingers squeeze."""
+
+    name = "obstacle_normal_force"
+    unit = "N"
+    description = "N: the normal contact force on the obstacle at the peak holding force or final"
+
+    def _at(self, entry, d, carried):
+        return float(entry["normal_force"]) if "normal_force" in entry else \
+            float(np.linalg.norm(entry["force"]))
+
+
+class ObstacleSlipping(ObstacleForce):
+    """How many nodes in contact slip (friction at its limit μN) at the peak holding
+    force or at the end: 0 while the grasp sticks, all of them when it lets go."""
+
+    name = "obstacle_slipping"
+    unit = "1"
+    description = "n: nodes slipping on the obstacle at the peak holding force or final"
+
+    def _at(self, entry, d, carried):
+        return float(len(entry.get("slipping", ())))
+
+
 @fourdp.hookimpl
 def fourdp_register_metrics():
     return [ChordLength, ChordFixed, BendingAngle, TipTangentAngle, BendingAngleArc,
-            Displacement, MaxDisplacement, ShapeDistance, ObstacleForce]
+            Displacement, MaxDisplacement, ShapeDistance, ObstacleForce, ObstacleTravel,
+            ObstacleNormalForce, ObstacleSlipping]

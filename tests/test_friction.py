@@ -274,8 +274,14 @@ def test_a_moving_plane_lifts_the_block_it_carries():
     expected = np.linspace(0.0, lift, 5)[1:, None] - N / 2 / K_N
     assert rise == pytest.approx(np.broadcast_to(expected, rise.shape), abs=1e-8)
     assert [e["offset"][1] for e in plane.history][-1] == pytest.approx(lift)
-    metric = fourdp.plugin_manager().metrics.get("obstacle_force")()
-    assert metric.final(result.positions, model) == pytest.approx(N, rel=1e-8)
+    metrics = fourdp.plugin_manager().metrics
+    assert metrics.get("obstacle_force")().final(result.positions, model) == \
+        pytest.approx(N, rel=1e-8)
+    final = dict(reduce="final")
+    assert metrics.get("obstacle_travel")(**final).final(result.positions, model) == \
+        pytest.approx(lift, rel=1e-12)          # against the plane's own lift: d = −offset
+    assert metrics.get("obstacle_normal_force")(**final).final(result.positions, model) == \
+        pytest.approx(N, rel=1e-8)
 
 
 def test_a_conveyor_plane_drags_a_block_on_a_spring_until_it_slips():
@@ -295,7 +301,16 @@ def test_a_conveyor_plane_drags_a_block_on_a_spring_until_it_slips():
     early = next(k for k, e in enumerate(plane.history) if e["time"] > 0.01)
     assert plane.history[early]["offset"][0] > 0 and stuck[early]
     assert x_top[-1] == pytest.approx(MU * N / Ks, rel=1e-6)        # K_s x = μN
-    metric = fourdp.plugin_manager().metrics.get("obstacle_force")(reduce="final")
+    metrics = fourdp.plugin_manager().metrics
+    metric = metrics.get("obstacle_force")(reduce="final")
     assert metric.final(result.positions, model) == pytest.approx(MU * N, rel=1e-6)
+    # the recorded companions: at the end every bottom node slips, the plane has moved
+    # its 2 mm, and it carries the weight N normal to it
+    slipping = metrics.get("obstacle_slipping")(reduce="final")
+    assert slipping.final(result.positions, model) == mesh.node_set("bottom").size
+    assert metrics.get("obstacle_travel")(reduce="final").final(result.positions, model) == \
+        pytest.approx(travel, rel=1e-12)
+    assert metrics.get("obstacle_normal_force")(reduce="final").final(
+        result.positions, model) == pytest.approx(N, rel=1e-6)
     with pytest.raises(UserError, match="gradient"):
         metric.gradient(result.positions, model)

@@ -20,6 +20,7 @@ import pytest
 import fourdp
 from fourdp.design.designfile import load_design
 from fourdp.design.loop import run_design
+from fourdp.design.record import open_design
 from fourdp.modelfile import build_model, read_model_data
 
 ROOT = Path(__file__).resolve().parents[1]
@@ -90,3 +91,16 @@ def test_a_design_reaches_a_holding_force(tmp_path):
     assert outcome.reached
     assert outcome.metric == pytest.approx(0.06, abs=2e-4)
     assert 22.0 < outcome.x[0] < 28.0
+    # every evaluation recorded the grasp at its peak beside the holding force: the object
+    # pulled part of its 3 mm, and squeezed at least as hard as the hold needs (F ≤ μN + N:
+    # friction plus the normal forces' components along the pull where the fingers wrap)
+    ds = open_design(tmp_path / "grasp.h5")
+    names = list(ds.quantity.values)
+    assert names == ["obstacle_force", "obstacle_travel", "obstacle_normal_force",
+                     "obstacle_slipping"]
+    assert list(ds.quantity_role.values) == ["objective"] + ["recorded"] * 3
+    m = ds.metrics.values
+    force, travel, normal, slipping = m.T
+    assert np.all((travel > 0) & (travel < 3.0))
+    assert np.all(force <= (MU + 1) * normal * (1 + 1e-9)) and np.all(normal > 0)
+    assert np.all(slipping == np.round(slipping)) and np.all(slipping >= 0)

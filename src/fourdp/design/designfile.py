@@ -26,6 +26,10 @@ J = Σ ((D_i − T_i)/scale_i)², and ``slsqp`` honours metric constraints::
     [[design.constraints]]
     metric = "displacement"
     upper = 30.0                        # and/or lower
+
+``[[design.records]]`` (``metric = ...``) are metrics measured and recorded at every
+evaluation without being optimised — a grasp's contact force, slip and the object's
+motion beside the holding force it is designed for.
 """
 
 from __future__ import annotations
@@ -77,12 +81,15 @@ class DesignSpec:
     objectives: list[Objective] = field(default_factory=list)
     constraints: list = field(default_factory=list)      # problem.Constraint
     constraint_metrics: list = field(default_factory=list)
+    recorded: list = field(default_factory=list)         # (name, metric): measured only
     prefix: str = "design"          # where the [design] table sits in ``source`` (errors)
 
     @property
     def metrics(self) -> list:
-        """Every metric one simulation measures: the objectives', then the constraints'."""
-        return [o.metric for o in self.objectives] + list(self.constraint_metrics)
+        """Every metric one simulation measures: the objectives', the constraints', then
+        the recorded ones'."""
+        return [o.metric for o in self.objectives] + list(self.constraint_metrics) + \
+            [metric for _, metric in self.recorded]
 
 
 def load_design(path: str | Path, plugins: Plugins | None = None) -> DesignSpec:
@@ -138,6 +145,10 @@ def design_from_table(dt: Table, path: Path, plugins: Plugins, top: Table | None
         ct.finish()
         constraints.append(Constraint(cname, len(constraints), lower, upper))
         constraint_metrics.append(cmetric)
+    recorded = []
+    for rt in dt.tables("records", []):
+        recorded.append(_plugin_choice(rt, "metric", plugins.metrics))
+        rt.finish()
     metric_name, metric = objectives[0].name, objectives[0].metric
     target, tolerance = objectives[0].target, objectives[0].tolerance
     opt_name, optimizer = _plugin_choice(dt, "optimizer", plugins.optimizers,
@@ -162,7 +173,8 @@ def design_from_table(dt: Table, path: Path, plugins: Plugins, top: Table | None
                       target=target, tolerance=tolerance, optimizer=optimizer,
                       optimizer_name=opt_name, text=dt.text or "", overrides=overrides,
                       objectives=objectives, constraints=constraints,
-                      constraint_metrics=constraint_metrics, prefix=dt.prefix)
+                      constraint_metrics=constraint_metrics, recorded=recorded,
+                      prefix=dt.prefix)
 
 
 def _objective(ot: Table, plugins: Plugins) -> Objective:

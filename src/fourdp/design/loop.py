@@ -109,7 +109,9 @@ class DesignSimulator:
                              result.times)[-1]
         jac = res = rjac = None
         if gradient:
-            jac = np.array([metric_sensitivity(m, sens) for m in spec.metrics])
+            optimised = spec.metrics[:len(spec.metrics) - len(spec.recorded)]
+            jac = np.array([metric_sensitivity(m, sens) for m in optimised]
+                           + [np.full(x.size, np.nan)] * len(spec.recorded))  # not needed
             res, rjac = _residuals(spec.objectives, metrics, jac, sens, result, ms.model)
         self.last_model, self.last_result, self.last_x = ms.model, result, x.copy()
         return Simulated(metrics, float(signed), result.final, result.stats, jac,
@@ -187,7 +189,7 @@ def _run(spec, plugins: Plugins, h5: h5py.File | None, on_evaluation, seed,
     problem = DesignProblem(spec.variables, spec.target, simulate, on_evaluation=after,
                             targets=[o.target for o in spec.objectives] or None,
                             scales=[o.scale for o in spec.objectives] or None,
-                            constraints=list(spec.constraints))
+                            constraints=list(spec.constraints), recorded=len(spec.recorded))
     if seed:
         problem.seed(seed)
     out = spec.optimizer.run(problem)

@@ -126,6 +126,7 @@ class DesignProblem:
     targets: np.ndarray | None = None
     scales: np.ndarray | None = None
     constraints: list[Constraint] = field(default_factory=list)
+    recorded: int = 0                # metrics measured after the constraints, not optimised
     _cache: dict = field(default_factory=dict)
     _seeded: dict = field(default_factory=dict)
 
@@ -163,7 +164,7 @@ class DesignProblem:
         deterministic optimiser then retraces its earlier path without re-simulating. A
         request with ``gradient`` takes only a record with the jacobian; a point recorded
         twice (without, then with it) replays in that order."""
-        n_metrics = self.targets.size + len(self.constraints)
+        n_metrics = self.targets.size + len(self.constraints) + self.recorded
         for ev in evaluations:
             if n_metrics > 1 and (ev.metrics is None or len(ev.metrics) != n_metrics):
                 continue         # a record of the first metric only cannot stand for all

@@ -119,9 +119,10 @@ class IterationLog:
 
 
 def metric_names(spec) -> list[str]:
-    """Names of the ``quantity`` coordinate: the objectives' metrics, then the
-    constraints', numbered where one metric appears twice."""
-    names = [o.name for o in spec.objectives] + [c.name for c in spec.constraints]
+    """Names of the ``quantity`` coordinate: the objectives' metrics, the constraints',
+    then the recorded ones', numbered where one metric appears twice."""
+    names = [o.name for o in spec.objectives] + [c.name for c in spec.constraints] + \
+        [name for name, _ in spec.recorded]
     return [n if names.count(n) == 1 else f"{n}[{names[:i].count(n)}]"
             for i, n in enumerate(names)]
 
@@ -133,7 +134,8 @@ def header_attrs(spec) -> dict:
         "metric_names": json.dumps(metric_names(spec)),
         "metric_units": json.dumps([type(m).unit for m in spec.metrics]),
         "metric_roles": json.dumps(["objective"] * len(spec.objectives)
-                                   + ["constraint"] * len(spec.constraints)),
+                                   + ["constraint"] * len(spec.constraints)
+                                   + ["recorded"] * len(spec.recorded)),
         "name": spec.name, "metric_name": spec.metric_name,
         "metric_unit": type(spec.metric).unit, "target": spec.target,
         "tolerance": spec.tolerance, "optimizer": spec.optimizer_name,
