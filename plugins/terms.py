@@ -62,7 +62,7 @@ from __future__ import annotations
 import numpy as np
 
 import fourdp
-from fourdp.errors import UserError
+from fourdp.errors import NoEquilibrium, SolverError, UserError
 from fourdp.fe.contact import (bodies, boundary_edges, boundary_node_segments,
                                boundary_segments, cylinder_gap, friction_return,
                                node_friction, node_obstacle, node_segment_pairs,
@@ -344,10 +344,23 @@ class _Obstacle(Term):
     pull-out's holding force is read from (the ``obstacle_force`` metric) — and with
     friction the normal and the friction force, the nodes sticking and slipping and the
     energy dissipated so far (N·mm).
+
+    ``load`` makes the obstacle a free rigid body from the load's first time on: rows
+    (t, F_x, F_y[, F_z]) of the force on it (N, piecewise linear — its weight, a pull),
+    held up only by the contact. Its position c is no unknown of the model's: each
+    evaluation solves the object's equilibrium Σ R_i(x_i − c) + F = 0 for c (Newton on
+    2–3 unknowns) and returns the part's tangent condensed onto it, K_ij = K_i δ_ij −
+    K_i (Σ K)⁻¹ K_j (static condensation: exact at the solved c). The body translates
+    and does not turn (a symmetric grasp's torques cancel). Where contact cannot hold
+    it — nothing touches, friction at its limit — there is no equilibrium: the step
+    fails and the run stops at the time the object is lost.
     """
 
+    #: the free body's equilibrium: residual ≤ this × the forces on it, in ≤ FREE_ITERATIONS
+    FREE_TOLERANCE, FREE_ITERATIONS = 1e-11, 40
+
     def __init__(self, stiffness, nodes=None, friction=0.0, tangential_stiffness=None,
-                 motion=None):
+                 motion=None, load=None):
         if stiffness <= 0:
             raise UserError(f"stiffness must be > 0, got {stiffness:g}")
         if friction < 0:
@@ -358,10 +371,11 @@ class _Obstacle(Term):
         self.nodes = None if nodes is None else np.asarray(nodes, np.int64)
         self.mu = float(friction)
         self.k_t = float(stiffness if tangential_stiffness is None else tangential_stiffness)
-        try:
-            self.motion = None if motion is None else _motion_rows(motion)
-        except UserError as exc:
-            raise UserError(f"motion {exc.message}") from None
+        for key, rows, what in (("motion", motion, "d"), ("load", load, "F")):
+            try:
+                setattr(self, key, None if rows is None else _motion_rows(rows, what))
+            except UserError as exc:
+                raise UserError(f"{key} {exc.message}") from None
 
     @staticmethod
     def contact_fields(table) -> dict:
@@ -369,45 +383,63 @@ class _Obstacle(Term):
         out = dict(friction=table.number("friction", 0.0, nonnegative=True),
                    tangential_stiffness=table.number("tangential_stiffness", None,
                                                      positive=True))
-        if "motion" in table:
-            try:
-                out["motion"] = _motion_rows(table.raw("motion"))
-            except UserError as exc:
-                raise table.error("motion", exc.message) from None
+        for key, what in (("motion", "d"), ("load", "F")):
+            if key in table:
+                try:
+                    out[key] = _motion_rows(table.raw(key), what)
+                except UserError as exc:
+                    raise table.error(key, exc.message) from None
         return out
 
     @property
     def has_history(self) -> bool:
-        return self.mu > 0
+        """Friction's stick points, a free body's last position (its Newton's start)."""
+        return self.mu > 0 or self.load is not None
 
     def setup(self, model):
         super().setup(model)
         self.nodes = np.arange(model.mesh.n_nodes) if self.nodes is None else self.nodes
         self.body = bodies(model.mesh)
         self.k = self.stiffness
-        if self.motion is not None and self.motion.shape[1] != 1 + self.dim:
-            raise UserError(f"motion needs rows [t, {', '.join('d_' + a for a in 'xyz'[:self.dim])}]"
-                            f" for a {self.dim}D model")
+        for key, what, unit in (("motion", "d", "mm"), ("load", "F", "N")):
+            rows = getattr(self, key)
+            if rows is not None and rows.shape[1] != 1 + self.dim:
+                raise UserError(f"{key} needs rows [t, "
+                                f"{', '.join(f'{what}_{a} {unit}' for a in 'xyz'[:self.dim])}]"
+                                f" for a {self.dim}D model")
         self.restart()
 
     def restart(self):
         self.stick = self.X[self.nodes].copy()       # where each node stuck (mm, own frame)
         self.dissipated = 0.0                        # N·mm
         self.history: list[dict] = []
+        self.c = None                                # a free body's last accepted offset
+        self.c_try = None                            # and its latest solved one
+
+    def free(self, t: float) -> bool:
+        """Whether the obstacle is a free body at time t (from its load's first time)."""
+        return self.load is not None and t >= self.load[0, 0]
+
+    def _rows_at(self, rows, t):
+        return np.array([np.interp(t, rows[:, 0], rows[:, 1 + i]) for i in range(self.dim)])
 
     def _gap(self, x):
         raise NotImplementedError
 
-    def offset(self, t: float) -> np.ndarray:
-        """The obstacle's displacement d(t) (mm) from where the table puts it."""
+    def offset(self, t: float, u: np.ndarray | None = None) -> np.ndarray:
+        """The obstacle's displacement (mm) from where the table puts it: its ``motion``
+        d(t), or — a free body, with the part's displacements u — where the contact
+        holds it in equilibrium."""
+        if u is not None and self.free(t):
+            return self._free_solve(u, t)[0]
         if self.motion is None:
             return np.zeros(self.dim)
-        return np.array([np.interp(t, self.motion[:, 0], self.motion[:, 1 + i])
-                         for i in range(self.dim)])
+        return self._rows_at(self.motion, t)
 
-    def _positions(self, u, t):
+    def _positions(self, u, t, c=None):
         """The listed nodes' positions in the obstacle's frame (mm)."""
-        return self.X[self.nodes] + u.reshape(-1, self.dim)[self.nodes] - self.offset(t)
+        c = self.offset(t, u) if c is None else c
+        return self.X[self.nodes] + u.reshape(-1, self.dim)[self.nodes] - c
 
     def gaps(self, u, t=0.0):
         """Signed distance (mm) of every listed node from the obstacle (< 0: inside)."""
@@ -429,7 +461,67 @@ class _Obstacle(Term):
         return self._friction_at(x, *self._gap(x))
 
     def evaluate(self, u, t):
-        x = self._positions(u, t)
+        if not self.free(t):
+            return self._evaluate_at(u, self.offset(t))
+        c, (R, rows, cols, vals), K_sum = self._free_solve(u, t)
+        if c is None:
+            raise NoEquilibrium(f"{self.kind}: nothing holds the free body at t = {t:g} s")
+        # condensed: K_ij = K_i δ_ij − K_i (Σ K)⁻¹ K_j over the nodes in contact
+        d = self.dim
+        node = rows // d
+        on, slot = np.unique(node, return_inverse=True)
+        B = np.zeros((on.size, d, d))
+        np.add.at(B, (slot, rows % d, cols % d), vals)
+        A = B @ np.linalg.pinv(K_sum)
+        C = -np.einsum("iab,jbc->ijac", A, B)                          # (n, n, d, d)
+        dofs = on[:, None] * d + np.arange(d)
+        r = np.broadcast_to(dofs[:, None, :, None], C.shape).ravel()
+        q = np.broadcast_to(dofs[None, :, None, :], C.shape).ravel()
+        return R, np.concatenate([rows, r]), np.concatenate([cols, q]), \
+            np.concatenate([vals, C.ravel()])
+
+    def _free_solve(self, u, t):
+        """A free body's offset c in equilibrium with the contact at displacements u,
+        the contact's (R, rows, cols, vals) there and Σ K (dim, dim); c None when Newton
+        finds no equilibrium (the body is not held). Newton starts where the last
+        solve ended (the iterates of a step are close), and again from the last
+        accepted step's offset: a diverging Newton iterate of the part may have sent
+        the body far."""
+        accepted = self.offset(self.load[0, 0]) if self.c is None else self.c
+        for start in ([self.c_try] if self.c_try is not None else []) + [accepted]:
+            c, out, K_sum = self._free_newton(u, t, start.copy())
+            if c is not None:
+                self.c_try = c
+                return c, out, K_sum
+        self.c_try = None
+        return None, out, K_sum
+
+    def _free_newton(self, u, t, c):
+        d = self.dim
+        F = self._rows_at(self.load, t)
+        for _ in range(self.FREE_ITERATIONS):
+            out = self._evaluate_at(u, c)
+            R, rows, cols, vals = out
+            K_sum = np.zeros((d, d))
+            np.add.at(K_sum, (rows % d, cols % d), vals)
+            imbalance = R.reshape(-1, d).sum(axis=0) + F
+            scale = np.abs(R).sum() + np.abs(F).sum()
+            if np.abs(imbalance).max() <= self.FREE_TOLERANCE * max(scale, 1e-300):
+                return c, out, K_sum
+            if np.any(K_sum):
+                c = c + np.linalg.lstsq(K_sum, imbalance, rcond=1e-12)[0]
+                continue
+            # touching nothing: carried along the load until the nearest node touches
+            # (gaps are distances: moving by the least one overshoots none)
+            g = self._gap(self._positions(u, None, c))[0]
+            if not np.any(F) or g.min() <= 0 or g.min() > 1e3 * np.ptp(self.X, axis=0).max():
+                break
+            c = c + g.min() * F / np.linalg.norm(F)
+        return None, out, K_sum
+
+    def _evaluate_at(self, u, c):
+        """The contact's residual and tangent triplets with the obstacle at offset c."""
+        x = self._positions(u, None, c)
         g, n, H = self._gap(x)
         if np.ndim(self.k) == 0:
             R, rows, cols, vals = node_obstacle(self.nodes, g, n, H, self.k, u.size)
@@ -451,11 +543,21 @@ class _Obstacle(Term):
                 np.concatenate([vals, K.ravel()]))
 
     def commit(self, u, t):
-        entry = dict(time=float(t), offset=self.offset(t))
+        free = self.free(t)
+        if free:                      # in equilibrium at u; at the edge of losing it,
+            if self.c_try is None:    # where the step's last evaluation held it
+                raise SolverError(f"{self.kind}: a converged step at t = {t:g} s without "
+                                  "the free body's equilibrium", time=t)
+            last = self.c_try.copy()
+            self.c = self._free_solve(u, t)[0]
+            self.c = last if self.c is None else self.c
+        c = self.c if free else self.offset(t)
+        entry = dict(time=float(t), offset=c.copy())
         if self.mu == 0:              # (the foundation floor's force is its own evaluate's)
-            entry["force"] = -self.evaluate(u, t)[0].reshape(-1, self.dim).sum(axis=0)
+            R = self._evaluate_at(u, c)[0] if free else self.evaluate(u, t)[0]
+            entry["force"] = -R.reshape(-1, self.dim).sum(axis=0)
         else:                         # nodal contact: normal plus friction, one state
-            x = self._positions(u, t)
+            x = self._positions(u, t, c)
             g, n, H = self._gap(x)
             nodes, f_t, _, slip = self._friction_at(x, g, n, H)
             p = self.k * np.maximum(-g, 0.0)
@@ -474,8 +576,9 @@ class _Obstacle(Term):
 
     def couplings(self):
         # a node's gap depends on its own position; friction's slip tangent is
-        # unsymmetric, so a model with friction keeps the sparse path
-        return None if self.mu > 0 else self.nodes[:, None]
+        # unsymmetric, so a model with friction keeps the sparse path, as does a free
+        # body, whose condensed tangent couples every node it touches
+        return None if self.mu > 0 or self.load is not None else self.nodes[:, None]
 
     def contact(self, u, t=0.0) -> dict:
         """What the obstacle feels at displacement u: ``force`` (N, the sum of the contact
@@ -508,6 +611,9 @@ class _Obstacle(Term):
                "force_on_obstacle_N": (-c["force"]).tolist(),
                "nodes_in_contact": int(c["nodes"].size),
                "max_penetration_mm": float(-c["gaps"].min()) if c["gaps"].size else 0.0}
+        if self.motion is not None or self.load is not None:
+            out["offset_mm"] = (self.history[-1]["offset"] if self.history
+                                else self.offset(t, u)).tolist()
         if self.mu > 0:
             out.update(friction_force_N=c["friction_force"].tolist(),
                        nodes_sticking=int(c["sticking"].size),
@@ -516,15 +622,17 @@ class _Obstacle(Term):
         return out
 
 
-def _motion_rows(rows) -> np.ndarray:
-    """An obstacle's ``motion`` as an array (k, 1 + dim): at least two rows [t, d_x, d_y
-    (, d_z)] of one length, times increasing (the error says what, its caller where)."""
+def _motion_rows(rows, what: str = "d") -> np.ndarray:
+    """An obstacle's ``motion`` (what = "d", mm) or ``load`` ("F", N) as an array
+    (k, 1 + dim): at least two rows [t, d_x, d_y(, d_z)] of one length, times increasing
+    (the error says what, its caller where)."""
+    unit = "mm" if what == "d" else "N"
     if not (isinstance(rows, (list, tuple, np.ndarray)) and len(rows) >= 2 and all(
             isinstance(r, (list, tuple, np.ndarray)) and len(r) == len(rows[0]) in (3, 4)
             and all(isinstance(v, (int, float, np.number)) and not isinstance(v, bool)
                     for v in r) for r in rows)):
-        raise UserError("must be at least two rows [t s, d_x mm, d_y mm(, d_z mm)] of one "
-                        "length")
+        raise UserError(f"must be at least two rows [t s, {what}_x {unit}, {what}_y {unit}"
+                        f"(, {what}_z {unit})] of one length")
     motion = np.asarray(rows, float)
     if np.any(np.diff(motion[:, 0]) <= 0):
         raise UserError("times (first column) must increase")
@@ -561,7 +669,7 @@ class RigidPlane(_Obstacle):
                               "boundary facing the floor")
         nodes = select_nodes(table, "nodes") if "nodes" in table else None
         friction = cls.contact_fields(table)
-        for key in ("friction", "motion"):
+        for key in ("friction", "motion", "load"):
             if k_f is not None and key in table:
                 raise table.error(key, "is for stiffness (nodal contact); a foundation "
                                   "floor is frictionless and fixed")
@@ -569,17 +677,17 @@ class RigidPlane(_Obstacle):
         return cls(point, normal, k, nodes, foundation=k_f, **friction)
 
     def __init__(self, point, normal, stiffness=None, nodes=None, foundation=None,
-                 friction=0.0, tangential_stiffness=None, motion=None):
+                 friction=0.0, tangential_stiffness=None, motion=None, load=None):
         if (stiffness is None) == (foundation is None):
             raise UserError("rigid_plane needs stiffness (N/mm per node) or foundation "
                             "(N/mm³), one of them")
         if foundation is not None and foundation <= 0:
             raise UserError(f"foundation must be > 0, got {foundation:g}")
-        if foundation is not None and (friction > 0 or motion is not None):
-            raise UserError("rigid_plane: friction and motion need stiffness (nodal "
+        if foundation is not None and (friction > 0 or motion is not None or load is not None):
+            raise UserError("rigid_plane: friction, motion and load need stiffness (nodal "
                             "contact); a foundation floor is frictionless and fixed")
         super().__init__(1.0 if stiffness is None else stiffness, nodes, friction,
-                         tangential_stiffness, motion)
+                         tangential_stiffness, motion, load)
         self.foundation = None if foundation is None else float(foundation)
         n = np.asarray(normal, float)
         self.normal = n / np.linalg.norm(n)
@@ -758,10 +866,10 @@ class RigidCylinder(_Obstacle):
         return cls(center, radius, k, axis, nodes, **friction)
 
     def __init__(self, center, radius, stiffness, axis=None, nodes=None, friction=0.0,
-                 tangential_stiffness=None, motion=None):
+                 tangential_stiffness=None, motion=None, load=None):
         if radius <= 0:
             raise UserError(f"radius must be > 0, got {radius:g}")
-        super().__init__(stiffness, nodes, friction, tangential_stiffness, motion)
+        super().__init__(stiffness, nodes, friction, tangential_stiffness, motion, load)
         self.center = np.asarray(center, float)
         self.radius = float(radius)
         self.axis = None if axis is None else np.asarray(axis, float) / np.linalg.norm(axis)

@@ -314,3 +314,58 @@ def test_a_conveyor_plane_drags_a_block_on_a_spring_until_it_slips():
         result.positions, model) == pytest.approx(N, rel=1e-6)
     with pytest.raises(UserError, match="gradient"):
         metric.gradient(result.positions, model)
+
+
+def plate_on(N: float, T_end: float):
+    """A free rigid plate (the half-space above y = 5) resting on the block of
+    :func:`block_on` turned over — its bottom fixed, x held on every node — with its
+    weight N and a sideways pull growing from 0 to ``T_end`` over 0–1 s as its load."""
+    mesh = box(2, 10.0, 5.0, 2, 0.0)
+    model = fourdp.Model(mesh)
+    model.set_subregion("b", fourdp.Material("b", E=100.0, nu=0.3))
+    model.fix("bottom", [1])
+    model.fix(np.arange(mesh.n_nodes), [0])
+    plate = RigidPlane([0.0, 5.0], [0.0, -1.0], K_N, nodes=mesh.node_set("top"), friction=MU,
+                       tangential_stiffness=K_T, load=[[0.0, 0.0, -N], [1.0, T_end, -N]])
+    model.add_term(plate)
+    return model, mesh, plate
+
+
+def test_a_free_plate_held_by_friction_slides_off_at_mu_n():
+    """The plate is held up by the contact alone: at every step the contact forces carry
+    its load (the normal ones N, the friction ones the pull T, to 1e-9), it stands
+    sideways by T/(n k_t) — its n stuck top nodes' springs — and the block's support
+    reacts N; past T = μN there is no equilibrium and the run stops where the pull
+    reaches μN (the step cuts resolve it to 1e-6)."""
+    N = 10.0
+    model, mesh, plate = plate_on(N, 2 * MU * N)
+    result = model.simulate(np.linspace(0.0, 0.45, 10))   # up to T = 0.9 μN
+    n = mesh.node_set("top").size
+    for e in plate.history:
+        T = 2 * MU * N * e["time"]
+        assert e["normal_force"] == pytest.approx(N, rel=1e-9)
+        assert e["friction_force"][0] == pytest.approx(T, rel=1e-9, abs=1e-12)   # on the part
+        assert e["offset"][0] == pytest.approx(T / (n * K_T), rel=1e-8, abs=1e-14)
+        assert e["slipping"].size == 0
+    assert result.reactions.reshape(-1, 2).sum(axis=0)[1] == pytest.approx(-N, rel=1e-6)
+    model, mesh, plate = plate_on(N, 2 * MU * N)
+    with pytest.raises(fourdp.SolverError, match="nothing holds the free body") as lost:
+        model.simulate(np.linspace(0.0, 1.0, 5))
+    assert 2 * MU * N * lost.value.time == pytest.approx(MU * N, rel=1e-6)   # measured 2e-10
+
+
+def test_the_free_bodys_condensed_tangent_is_the_derivative_of_its_residual():
+    """K_ij = K_i δ_ij − K_i (Σ K)⁻¹ K_j: the derivative of the contact residual with
+    the body re-solved into equilibrium at every u (central differences, random
+    directions), on a plate that presses the block's top unevenly."""
+    model, mesh, plate = plate_on(10.0, 6.0)
+    result = model.simulate(np.linspace(0.0, 0.3, 4))
+    rng = np.random.default_rng(5)
+    u = result.displacements[-1].ravel() + 1e-4 * rng.normal(size=mesh.n_dofs)
+    R, i, j, v = plate.evaluate(u, 0.3)
+    K = sp.coo_matrix((v, (i, j)), shape=(u.size,) * 2)
+    h = 1e-7
+    for _ in range(3):
+        d = rng.normal(size=u.size)
+        fd = (plate.evaluate(u + h * d, 0.3)[0] - plate.evaluate(u - h * d, 0.3)[0]) / (2 * h)
+        assert np.allclose(K @ d, fd, rtol=1e-5, atol=1e-6 * np.abs(fd).max())

@@ -104,3 +104,34 @@ def test_a_design_reaches_a_holding_force(tmp_path):
     assert np.all((travel > 0) & (travel < 3.0))
     assert np.all(force <= (MU + 1) * normal * (1 + 1e-9)) and np.all(normal > 0)
     assert np.all(slipping == np.round(slipping)) and np.all(slipping >= 0)
+
+
+def _hold(weight: float):
+    """studies/gripper_hold_model.toml (coarser mesh) with the object's weight (N)."""
+    data = read_model_data(ROOT / "studies" / "gripper_hold_model.toml")
+    data["mesh"]["nodes"] = COARSE
+    data["terms"][0]["load"] = [[90.0, 0.0, 0.0], [93.0, weight, 0.0]]
+    spec = build_model(data, ROOT / "studies" / "gripper_hold_model.toml", fourdp.plugin_manager())
+    return spec.model, spec
+
+
+def test_a_free_object_is_held_by_its_weight_or_lost():
+    """The object let go at 90 s, a free body: 5 g (0.049 N) is held — the contact
+    carries exactly its weight, it sags along the fingers a fraction of a mm, and no
+    node's friction passes μ × its normal force; 20 g (0.196 N) is lost once its weight,
+    ramped over 3 s, passes what the grasp holds: the run stops there, saying so, at a
+    weight between the two."""
+    W = 0.00981 * 5
+    model, spec = _hold(W)
+    result = model.simulate(spec.times, spec.options)
+    obstacle = model.terms[0]
+    last = obstacle.history[-1]
+    assert last["force"] == pytest.approx([W, 0.0], abs=1e-9 * W)    # on the fingers
+    assert 0.0 < last["offset"][0] < 1.0 and abs(last["offset"][1]) < 1e-9
+    assert np.linalg.norm(last["friction_force"]) <= MU * last["normal_force"] * (1 + 1e-9)
+    heavy = 0.00981 * 20
+    model, spec = _hold(heavy)
+    with pytest.raises(fourdp.SolverError, match="nothing holds the free body") as lost:
+        model.simulate(spec.times, spec.options)
+    lost_at = heavy * (lost.value.time - 90.0) / 3.0
+    assert W < lost_at < heavy

@@ -44,3 +44,9 @@ class SolverError(Exception):
     def __init__(self, message: str, *, time: float | None = None):
         self.time = time
         super().__init__(message)
+
+
+class NoEquilibrium(SolverError):
+    """Raised by a term's ``evaluate`` when it has no state at this Newton iterate — a
+    free body that nothing holds: the implicit integrator treats the iterate as a failed
+    Newton step (a smaller step is tried; where none helps, the run stops there)."""

@@ -34,7 +34,7 @@ import scipy.sparse as sp
 import scipy.sparse.linalg as spla
 
 from ..plugins import checks as plugin_checks
-from ..errors import SolverError, UserError
+from ..errors import NoEquilibrium, SolverError, UserError
 from .results import Result
 from . import kernels, linsolve
 from .assembly import Pattern
@@ -351,6 +351,7 @@ class _Implicit:
         self.held = None               # a factorisation kept for the next step (linear.reuse)
         self.Ke = None                 # the element-tangent buffer, reused
         self.tangent = None
+        self.failure = None            # why the last step failed, when a term said so
         self.stats = dict(steps=0, rejected_error=0, rejected_newton=0, newton_iterations=0,
                           factorizations=0, auto_support=self.auto_support,
                           linear_solver=self.linear.name, unknowns=self.free.size + self.ncon,
@@ -406,7 +407,11 @@ class _Implicit:
                 R += self.M @ (a0 * v + h_v)
                 extra = (self.mass_map[0], self.mass_map[1] * a0 * a0)
             if m.terms:
-                Rt, ti, tj, tv = m.term_residual(u, t)
+                try:
+                    Rt, ti, tj, tv = m.term_residual(u, t)
+                except NoEquilibrium as exc:  # e.g. a free body nothing holds
+                    self.failure = str(exc)
+                    return None
                 R += Rt
             Rf = np.empty(free.size)
             Rf[self.order] = R[free]              # into the solver's dof order
@@ -526,7 +531,11 @@ class _Implicit:
             t_asm = clock()
             extra = self.M @ (a0 * (a0 * u + h_u) + h_v) if self.inertia else no_extra
             if terms:
-                Rt, ti, tj, tv = m.term_residual(u, t)
+                try:
+                    Rt, ti, tj, tv = m.term_residual(u, t)
+                except NoEquilibrium as exc:
+                    self.failure = str(exc)
+                    return None
                 extra = extra + Rt if extra.size else Rt
             if self.inertia or terms:
                 cond = (cond_local, cond_dof, f_ext - extra) + cond[3:]
@@ -720,6 +729,7 @@ def _implicit(model, times, opt, progress, observer=None, schedule=None):
         # Newton stops well inside the step's error budget (quadratic convergence makes
         # the remaining error ~ the square of the last update)
         tol = max(1e-10 * solver.L, 1e-3 * scale)
+        solver.failure = None
         sol = solver.solve_step(t + dt, dt, order, hist, tol=tol)
         if sol is None and n_acc:
             # a start extrapolated across a jump (a load applied at once) can lift a part
@@ -734,10 +744,11 @@ def _implicit(model, times, opt, progress, observer=None, schedule=None):
             solver.stats["rejected_newton"] += 1
             dt *= 0.25
             if dt < 1e-10 * span:
+                why = f": {solver.failure}" if solver.failure else ""
                 raise SolverError(
                     f"Newton did not converge after step cuts at t = {t:.6g} s "
-                    f"(reached {100 * (t - t0) / span:.1f}% of the run; step {dt:.3g} s)",
-                    time=t)
+                    f"(reached {100 * (t - t0) / span:.1f}% of the run; step {dt:.3g} s)"
+                    + why, time=t)
             continue
         u, lam_new, eve, zz, v, reaction, iters = sol
         solver.stats["newton_iterations"] += iters
