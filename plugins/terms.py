@@ -66,7 +66,8 @@ from fourdp.errors import NoEquilibrium, SolverError, UserError
 from fourdp.fe.contact import (bodies, boundary_edges, boundary_node_segments,
                                boundary_segments, cylinder_gap, friction_return,
                                node_friction, node_obstacle, node_segment_pairs,
-                               node_segment_penalty, plane_gap, wall_thickness)
+                               node_segment_penalty, plane_gap, segment_friction,
+                               segment_stick_return, wall_thickness)
 from fourdp.fe.contact3d import (boundary_triangles, node_triangle_pairs,
                                  node_triangle_penalty, triangle_neighbours)
 from fourdp.fe.terms import Term
@@ -926,9 +927,17 @@ def _angular_span(angles_deg: np.ndarray) -> tuple[float, float]:
 
 
 class SelfContact(Term):
-    """Frictionless self-contact: a 2D part's boundary nodes against its own boundary
-    segments (node-to-segment penalty, :mod:`fourdp.fe.contact`), a 3D hex part's against
-    its own boundary triangles (node-to-face, :mod:`fourdp.fe.contact3d`).
+    """Self-contact: a 2D part's boundary nodes against its own boundary segments
+    (node-to-segment penalty, :mod:`fourdp.fe.contact`), a 3D hex part's against its own
+    boundary triangles (node-to-face, :mod:`fourdp.fe.contact3d`).
+
+    ``friction`` = μ > 0 (2D): a node in contact sticks to the point of the boundary it
+    touched at the last accepted step, held along its segment by a tangential spring
+    ``tangential_stiffness`` (default the stiffness) up to μ × its normal force, then
+    slips (:func:`~fourdp.fe.contact.segment_friction`); each accepted step moves the
+    stick points, and ``history`` keeps the friction force, the nodes sticking and
+    slipping and the energy dissipated. A contact's first step is frictionless (it has
+    no stick point yet).
 
     ``exclude`` (mm): segments closer than this to a node in the as-printed shape are never
     its partners (the node's own and neighbouring segments, the opposite face of a thin
@@ -947,13 +956,20 @@ class SelfContact(Term):
         exclude = table.number("exclude", None, positive=True)
         depth = table.number("depth", None, positive=True)
         nodes = select_nodes(table, "nodes") if "nodes" in table else None
+        mu = table.number("friction", 0.0, nonnegative=True)
+        k_t = table.number("tangential_stiffness", None, positive=True)
         table.finish()
-        return cls(k, exclude, depth, nodes)
+        return cls(k, exclude, depth, nodes, mu, k_t)
 
-    def __init__(self, stiffness, exclude=None, depth=None, nodes=None):
+    def __init__(self, stiffness, exclude=None, depth=None, nodes=None, friction=0.0,
+                 tangential_stiffness=None):
         if stiffness <= 0:
             raise UserError(f"stiffness must be > 0, got {stiffness:g}")
+        if friction < 0:
+            raise UserError(f"friction must be >= 0, got {friction:g}")
         self.stiffness = float(stiffness)
+        self.mu = float(friction)
+        self.k_t = float(stiffness if tangential_stiffness is None else tangential_stiffness)
         self.exclude = exclude
         self.depth = depth
         self.only = None if nodes is None else np.asarray(nodes, np.int64)
@@ -961,6 +977,8 @@ class SelfContact(Term):
     def setup(self, model):
         super().setup(model)
         mesh = model.mesh
+        if mesh.dim == 3 and self.mu > 0:
+            raise UserError("self_contact: friction is implemented in 2D only")
         if mesh.dim == 3:
             self.tri = boundary_triangles(mesh)
             self.neighbours = triangle_neighbours(self.tri)
@@ -976,7 +994,7 @@ class SelfContact(Term):
         if mesh.dim == 2:
             self.adjacent = np.ascontiguousarray(adjacent[keep])
         self.body = bodies(mesh)
-        thickness = wall_thickness(mesh.X, self.tri if mesh.dim == 3 else self.seg) or \
+        thickness = wall_thickness(mesh.X, self.tri if mesh.dim == 3 else self.seg, self.body) or \
             min(float(np.ptp(mesh.X[self.body == b, 1])) for b in range(self.body.max() + 1))
         self.exclude_mm = float(self.exclude) if self.exclude else 1.5 * thickness
         self.depth_mm = float(self.depth) if self.depth else 0.5 * thickness
@@ -994,10 +1012,41 @@ class SelfContact(Term):
                            self.exclude_mm, pair, gap)
         return pair, gap
 
+    @property
+    def has_history(self) -> bool:
+        return self.mu > 0
+
     def restart(self):
-        """A run starts with no node held to a triangle (3D, :func:`node_triangle_pairs`)."""
+        """A run starts with no node held to a triangle (3D, :func:`node_triangle_pairs`)
+        and none stuck (friction)."""
         if self.dim == 3:
             self.held = np.full(self.nodes.size, -1, np.int64)
+        self.stick_seg = np.full(self.nodes.size, -1, np.int64)
+        self.stick_xi = np.zeros(self.nodes.size)
+        self.dissipated = 0.0                         # N·mm
+        self.history: list[dict] = []
+
+    def _friction(self, x, pair, gap):
+        return segment_friction(x, self.seg, self.nodes, pair, gap, self.stick_seg,
+                                self.stick_xi, self.stiffness, self.k_t, self.mu, x.size,
+                                1e-7 * float(np.ptp(self.X, axis=0).max()))
+
+    def commit(self, u, t):
+        if self.mu == 0:
+            return
+        x = self.X + u.reshape(-1, 2)
+        pair, gap = self.pairs(u)
+        R, _, _, _, slipping, force = self._friction(x, pair, gap)
+        self.stick_seg, self.stick_xi, slid = segment_stick_return(
+            x, self.seg, self.nodes, pair, gap, self.stick_seg, self.stick_xi,
+            self.stiffness, self.k_t, self.mu)
+        self.dissipated += float(np.sum(self.mu * self.stiffness * np.abs(gap) * slid))
+        on = pair >= 0
+        self.history.append(dict(time=float(t), normal_force=float(self.stiffness
+                                                                    * np.sum(-gap[on])),
+                                 friction_force=float(force.sum()),
+                                 sticking=self.nodes[on & ~slipping & (force > 0)],
+                                 slipping=self.nodes[slipping], dissipated=self.dissipated))
 
     def _pairs3(self, u):
         out = node_triangle_pairs(self.X + u.reshape(-1, 3), self.X, self.body, self.tri,
@@ -1017,9 +1066,14 @@ class SelfContact(Term):
         rows = np.empty(36 * m, np.int64)
         cols = np.empty(36 * m, np.int64)
         vals = np.empty(36 * m)
-        node_segment_penalty(self.X + u.reshape(-1, 2), self.seg, self.nodes, pair, gap,
-                             self.stiffness, R, rows, cols, vals)
-        return R, rows, cols, vals
+        x = self.X + u.reshape(-1, 2)
+        node_segment_penalty(x, self.seg, self.nodes, pair, gap, self.stiffness, R, rows,
+                             cols, vals)
+        if self.mu == 0:
+            return R, rows, cols, vals
+        Rf, fr, fc, fv, _, _ = self._friction(x, pair, gap)
+        return R + Rf, np.concatenate([rows, fr]), np.concatenate([cols, fc]), \
+            np.concatenate([vals, fv])
 
     def energy(self, u, t):
         gap = self.pairs(u)[1]
@@ -1038,8 +1092,14 @@ class SelfContact(Term):
     def summary(self, u, t):
         """The total normal contact force (N), nodes in contact, deepest penetration."""
         c = self.contact(u, t)
-        return {"normal_force_N": c["force"], "nodes_in_contact": int(c["nodes"].size),
-                "max_penetration_mm": float(-c["gaps"].min()) if c["gaps"].size else 0.0}
+        out = {"normal_force_N": c["force"], "nodes_in_contact": int(c["nodes"].size),
+               "max_penetration_mm": float(-c["gaps"].min()) if c["gaps"].size else 0.0}
+        if self.mu > 0 and self.history:
+            last = self.history[-1]
+            out.update(friction_force_N=last["friction_force"],
+                       nodes_sticking=int(last["sticking"].size),
+                       nodes_slipping=int(last["slipping"].size), dissipated_mJ=self.dissipated)
+        return out
 
 
 @fourdp.hookimpl

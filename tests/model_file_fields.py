@@ -174,6 +174,8 @@ def _variants(tmp: Path) -> list[tuple[str, callable]]:
                                     "load": [[0.5, 0.0, 0.0], [1.0, 0.0, -1.0]]})),
         ("self_contact", term({"kind": "self_contact", "stiffness": 1.0, "exclude": 2.0,
                                "depth": 1.0, "nodes": "all"})),
+        ("self_contact friction", term({"kind": "self_contact", "stiffness": 1.0,
+                                        "friction": 0.3, "tangential_stiffness": 2.0})),
         ("hydrogel two modes", material(GEL | {"swelling": "exponential", "u_inf": [0.1],
                                                "tau": 2.0, "tau2": 10.0, "weight2": 0.3,
                                                "orientation_deg": 10.0, "delay": 1.0})),

@@ -369,3 +369,81 @@ def test_the_free_bodys_condensed_tangent_is_the_derivative_of_its_residual():
         d = rng.normal(size=u.size)
         fd = (plate.evaluate(u + h * d, 0.3)[0] - plate.evaluate(u - h * d, 0.3)[0]) / (2 * h)
         assert np.allclose(K @ d, fd, rtol=1e-5, atol=1e-6 * np.abs(fd).max())
+
+
+def stacked_blocks(press: float, D: float):
+    """Two 10 × 2 mm quad4 blocks in one mesh, the upper one (4 × 2 nodes) resting on the
+    lower one (3 × 2: no node above a node, where node-to-segment contact is degenerate):
+    the lower one's bottom fixed and x held on every node, the upper one's top pressed
+    down by ``press`` mm by t = 0.05 s and, from t = 0.1 s, dragged along x by D
+    (prescribed on all its nodes) by t = 1 s; self-contact with friction between."""
+    from fourdp.fe.mesh import Mesh
+    from fourdp_plugins.terms import SelfContact
+    a = fourdp.strip_mesh(10.0, [("b", 2.0)], nodes=(3, 2), element="quad4")
+    b = fourdp.strip_mesh(10.0, [("b", 2.0)], nodes=(4, 2), element="quad4")
+    mesh = Mesh(np.vstack([a.X, b.X + [0.0, 2.0 + 1e-9]]),
+                np.vstack([a.conn, b.conn + a.n_nodes]), a.family, a.grid_shape)
+    mesh.element_sets["b"] = np.arange(mesh.n_elements)
+    mesh.node_sets["body_0"] = np.arange(a.n_nodes)
+    mesh.node_sets["body_1"] = np.arange(a.n_nodes, mesh.n_nodes)
+    mesh.node_sets["bottom"] = a.node_sets["bottom"]
+    model = fourdp.Model(mesh)
+    model.set_subregion("b", fourdp.Material("b", E=100.0, nu=0.3))
+    lower, upper = mesh.node_set("body_0"), mesh.node_set("body_1")
+    model.fix("bottom", [1])
+    model.fix(lower, [0])
+    model.prescribe(upper, 0, History(np.array([0.0, 0.1, 1.0]), np.array([0.0, 0.0, D])))
+    top = upper[mesh.X[upper, 1] > 4.0]
+    model.prescribe(top, 1, History(np.array([0.0, 0.05, 1.0]), np.array([0.0, -press, -press])))
+    term = SelfContact(K_N, friction=MU, tangential_stiffness=K_T)
+    model.add_term(term)
+    return model, mesh, term, upper
+
+
+@pytest.mark.parametrize("D, slips", [(2e-4, False), (0.5, True)])
+def test_a_block_dragged_over_another_sticks_then_slips_at_mu_n(D, slips):
+    """Self-contact friction between two bodies of one mesh: dragged by 2e-4 mm the
+    upper block sticks and the friction is the interface's springs, n k_t D (n the
+    node–segment pairs, both ways round); dragged by 0.5 mm it slips and the friction is
+    μ × the normal force N the interface carries (N: the press's reaction)."""
+    model, mesh, term, upper = stacked_blocks(0.01, D)
+    result = model.simulate(np.linspace(0.0, 1.0, 11))
+    reactions = result.reactions.reshape(-1, 2)
+    drag = reactions[upper, 0].sum()
+    last = term.history[-1]
+    N = last["normal_force"]
+    # (the reactions come from the residual one Newton update before the converged state)
+    assert N > 1.0 and abs(reactions[upper, 1].sum()) == pytest.approx(N, rel=1e-4)
+    if slips:
+        assert last["sticking"].size == 0 and last["slipping"].size > 0
+        assert last["friction_force"] == pytest.approx(MU * N, rel=1e-9)
+    else:
+        n = last["sticking"].size
+        assert n >= 3 and last["slipping"].size == 0
+        # to 0.5%: the press tilts the faces' ends, which leaves the lower block's end
+        # node stuck 3e-6 mm off (measured: −0.3% in all)
+        assert last["friction_force"] == pytest.approx(n * K_T * D, rel=0.005)
+    # what the drag takes: the friction, and the normal forces' share along x where the
+    # pressed faces tilt (measured 0.3%)
+    assert abs(drag) == pytest.approx(last["friction_force"], rel=0.01)
+
+
+@pytest.mark.parametrize("D", [2e-4, 0.5])
+def test_self_contact_friction_tangent_matches_finite_differences(D):
+    """Sticking (D = 2e-4 mm) and slipping (0.5 mm): the self-contact term's tangent,
+    normal penalty plus friction, is the derivative of its residual (central
+    differences, the stick points of the last accepted step held) at a trial state
+    dragged on by 1e-5 mm (the accepted state of a slip sits on the slip limit)."""
+    model, mesh, term, upper = stacked_blocks(0.01, D)
+    result = model.simulate(np.linspace(0.0, 1.0, 3))
+    u = result.displacements[-1].copy()
+    u[upper, 0] += 1e-5
+    u = u.ravel()
+    R, i, j, v = term.evaluate(u, 1.0)
+    K = sp.coo_matrix((v, (i, j)), shape=(u.size,) * 2)
+    rng = np.random.default_rng(3)
+    h = 1e-8
+    for _ in range(3):
+        d = rng.normal(size=u.size)
+        fd = (term.evaluate(u + h * d, 1.0)[0] - term.evaluate(u - h * d, 1.0)[0]) / (2 * h)
+        assert np.allclose(K @ d, fd, rtol=1e-5, atol=1e-6 * np.abs(fd).max())

@@ -222,11 +222,12 @@ def bodies(mesh) -> np.ndarray:
     return connected_components(graph, directed=False)[1].astype(np.int64)
 
 
-def wall_thickness(X: np.ndarray, facets: np.ndarray) -> float | None:
+def wall_thickness(X: np.ndarray, facets: np.ndarray, body: np.ndarray) -> float | None:
     """The thinnest wall of a part as printed (mm): the least distance between the
-    centres of two boundary facets (segments, triangles; oriented, normal out) whose
-    normals are more than 120° apart — a strip's top facet and the bottom one below it.
-    None when no facet has an opposed one among its 32 nearest (a thick block). A body's
+    centres of two boundary facets (segments, triangles; oriented, normal out) of one
+    body (``body``: each node's) whose normals are more than 120° apart — a strip's top
+    facet and the bottom one below it; two bodies facing each other are no wall. None
+    when no facet has an opposed one among its 32 nearest (a thick block). A body's
     extent would not do: a strip printed onto a fixed block is as tall as the block."""
     from scipy.spatial import cKDTree      # here: loading the plugins must stay cheap
     corners = X[facets]
@@ -238,7 +239,9 @@ def wall_thickness(X: np.ndarray, facets: np.ndarray) -> float | None:
         normal = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
     normal /= np.linalg.norm(normal, axis=1, keepdims=True)
     dist, near = cKDTree(centre).query(centre, k=min(33, len(centre)))
-    opposed = np.einsum("fd,fkd->fk", normal, normal[near]) < -FACING
+    owner = body[facets[:, 0]]
+    opposed = (np.einsum("fd,fkd->fk", normal, normal[near]) < -FACING) & \
+        (owner[near] == owner[:, None])
     return float(dist[opposed].min()) if opposed.any() else None
 
 
@@ -482,3 +485,96 @@ def interpenetration(mesh, x: np.ndarray, exclude: float) -> float:
         if far.any():
             worst = max(worst, float(dist(x[nodes[k]], xa[far], xb[far]).min()))
     return worst
+
+
+# --- friction on 2D self-contact -------------------------------------------------------
+
+def _segment_friction(y, xi0, k, k_t, mu, slip):
+    """Forces (10,) on (p, a, b, a0, b0) of one node p against segment ab, stuck at the
+    point ξ0 of segment a0b0: the spring k_t along ab's tangent from that point to p,
+    capped at μ k|g| (``slip``: the capped branch; g p's signed distance from ab),
+    applied at p and, opposite, at p's projection on ab. y: the five nodes' positions
+    (10,)."""
+    xp, xa, xb, xa0, xb0 = y[0:2], y[2:4], y[4:6], y[6:8], y[8:10]
+    t = xb - xa
+    L = np.sqrt(t @ t)
+    t = t / L
+    w = xp - xa
+    xi = (w @ t) / L
+    d = (xp - ((1.0 - xi0) * xa0 + xi0 * xb0)) @ t
+    g = w[0] * t[1] - w[1] * t[0]
+    f = -mu * k * max(-g, 0.0) * np.sign(d) if slip else -k_t * d
+    out = np.zeros(10)
+    out[0:2] = f * t
+    out[2:4] = -(1.0 - xi) * f * t
+    out[4:6] = -xi * f * t
+    return out
+
+
+def segment_friction(x, seg, nodes, pair, gap, stick_seg, stick_xi, k, k_t, mu, ndof,
+                     step):
+    """Coulomb friction of 2D self-contact: (R (ndof,), rows, cols, vals, slipping (nb,),
+    tangential force (nb,)). A node in contact that stuck at a point of the boundary at the
+    last accepted step (``stick_seg``, ``stick_xi``: segment and parameter, −1: none)
+    is held to it along its segment's tangent by k_t, up to μ × its normal force; its
+    reaction acts at the node's projection. The tangent: central differences of each
+    pair's forces on its ≤ 5 nodes, the stick/slip branch held."""
+    R = np.zeros(ndof)
+    rows, cols, vals = [], [], []
+    slipping = np.zeros(nodes.size, bool)
+    force = np.zeros(nodes.size)
+    for m in np.flatnonzero((pair >= 0) & (stick_seg >= 0)):
+        who = np.concatenate([[nodes[m]], seg[pair[m]], seg[stick_seg[m]]])
+        y = x[who].ravel()
+        t = x[who[2]] - x[who[1]]
+        t = t / np.linalg.norm(t)
+        d = (x[who[0]] - ((1 - stick_xi[m]) * x[who[3]] + stick_xi[m] * x[who[4]])) @ t
+        slip = k_t * abs(d) > mu * k * abs(gap[m])
+        slipping[m] = slip
+        f = _segment_friction(y, stick_xi[m], k, k_t, mu, slip)
+        force[m] = abs(f[0:2] @ t)
+        dofs = (who[:, None] * 2 + np.arange(2)).ravel()
+        np.add.at(R, dofs, -f)
+        J = np.empty((10, 10))
+        for j in range(10):
+            e = np.zeros(10)
+            e[j] = step
+            J[:, j] = -(_segment_friction(y + e, stick_xi[m], k, k_t, mu, slip)
+                        - _segment_friction(y - e, stick_xi[m], k, k_t, mu, slip)) \
+                / (2 * step)
+        rows.append(np.repeat(dofs, 10))
+        cols.append(np.tile(dofs, 10))
+        vals.append(J.ravel())
+    cat = (lambda a, dt: np.concatenate(a) if a else np.zeros(0, dt))
+    return (R, cat(rows, np.int64), cat(cols, np.int64), cat(vals, float), slipping,
+            force)
+
+
+def segment_stick_return(x, seg, nodes, pair, gap, stick_seg, stick_xi, k, k_t, mu):
+    """The stick points after an accepted step (segment, parameter) and each node's slip
+    (mm): a node that slipped is put back μ k|g|/k_t behind itself along its segment, a
+    stuck one keeps its point (re-expressed on its current segment), a new contact sticks
+    where it touched, a node out of contact forgets its point."""
+    new_seg = np.full(nodes.size, -1, np.int64)
+    new_xi = np.zeros(nodes.size)
+    slid = np.zeros(nodes.size)
+    for m in np.flatnonzero(pair >= 0):
+        a, b = seg[pair[m]]
+        t = x[b] - x[a]
+        L = np.linalg.norm(t)
+        t = t / L
+        xi = ((x[nodes[m]] - x[a]) @ t) / L
+        new_seg[m] = pair[m]
+        if stick_seg[m] < 0:
+            new_xi[m] = xi
+            continue
+        a0, b0 = seg[stick_seg[m]]
+        xs = (1 - stick_xi[m]) * x[a0] + stick_xi[m] * x[b0]
+        d = (x[nodes[m]] - xs) @ t
+        limit = mu * k * abs(gap[m]) / k_t
+        if abs(d) > limit:
+            slid[m] = abs(d) - limit
+            new_xi[m] = xi - np.sign(d) * limit / L
+        else:
+            new_xi[m] = ((xs - x[a]) @ t) / L
+    return new_seg, new_xi, slid
