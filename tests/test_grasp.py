@@ -115,23 +115,27 @@ def _hold(weight: float):
     return spec.model, spec
 
 
-def test_a_free_object_is_held_by_its_weight_or_lost():
-    """The object let go at 90 s, a free body: 5 g (0.049 N) is held — the contact
-    carries exactly its weight, it sags along the fingers a fraction of a mm, and no
-    node's friction passes μ × its normal force; 20 g (0.196 N) is lost once its weight,
-    ramped over 3 s, passes what the grasp holds: the run stops there, saying so, at a
-    weight between the two."""
+def test_a_free_5g_object_is_held_by_the_contact_alone():
+    """The object let go at 90 s, a free body with its 5 g weight (0.049 N): held — the
+    contact carries exactly its weight, it sags along the fingers a fraction of a mm, it
+    does not move sideways (the fingers are mirror images), and no node's friction passes
+    μ × its normal force."""
     W = 0.00981 * 5
     model, spec = _hold(W)
-    result = model.simulate(spec.times, spec.options)
-    obstacle = model.terms[0]
-    last = obstacle.history[-1]
+    model.simulate(spec.times, spec.options)
+    last = model.terms[0].history[-1]
     assert last["force"] == pytest.approx([W, 0.0], abs=1e-9 * W)    # on the fingers
     assert 0.0 < last["offset"][0] < 1.0 and abs(last["offset"][1]) < 1e-9
     assert np.linalg.norm(last["friction_force"]) <= MU * last["normal_force"] * (1 + 1e-9)
+
+
+def test_a_free_20g_object_is_lost_where_its_weight_passes_the_hold():
+    """With 20 g (0.196 N, ramped over 3 s) there is no equilibrium once the weight passes
+    what the grasp holds: the run stops there, saying so, at a weight above the 5 g that
+    is held and below the 20 g."""
     heavy = 0.00981 * 20
     model, spec = _hold(heavy)
     with pytest.raises(fourdp.SolverError, match="nothing holds the free body") as lost:
         model.simulate(spec.times, spec.options)
     lost_at = heavy * (lost.value.time - 90.0) / 3.0
-    assert W < lost_at < heavy
+    assert 0.00981 * 5 < lost_at < heavy
