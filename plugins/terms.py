@@ -66,8 +66,8 @@ from fourdp.errors import NoEquilibrium, SolverError, UserError
 from fourdp.fe.contact import (bodies, boundary_edges, boundary_node_segments,
                                boundary_segments, cylinder_gap, friction_return,
                                node_friction, node_obstacle, node_segment_pairs,
-                               node_segment_penalty, plane_gap, segment_friction,
-                               segment_stick_return, wall_thickness)
+                               node_segment_penalty, plane_gap, facet_friction,
+                               facet_stick_return, wall_thickness)
 from fourdp.fe.contact3d import (boundary_triangles, node_triangle_pairs,
                                  node_triangle_penalty, triangle_neighbours)
 from fourdp.fe.terms import Term
@@ -932,9 +932,9 @@ class SelfContact(Term):
     boundary triangles (node-to-face, :mod:`fourdp.fe.contact3d`).
 
     ``friction`` = μ > 0 (2D): a node in contact sticks to the point of the boundary it
-    touched at the last accepted step, held along its segment by a tangential spring
+    touched at the last accepted step, held within its facet's plane by a tangential spring
     ``tangential_stiffness`` (default the stiffness) up to μ × its normal force, then
-    slips (:func:`~fourdp.fe.contact.segment_friction`); each accepted step moves the
+    slips (:func:`~fourdp.fe.contact.facet_friction`); each accepted step moves the
     stick points, and ``history`` keeps the friction force, the nodes sticking and
     slipping and the energy dissipated. A contact's first step is frictionless (it has
     no stick point yet).
@@ -977,8 +977,8 @@ class SelfContact(Term):
     def setup(self, model):
         super().setup(model)
         mesh = model.mesh
-        if mesh.dim == 3 and self.mu > 0:
-            raise UserError("self_contact: friction is implemented in 2D only")
+        if mesh.dim == 3 and self.mu > 0:      # the facet law is general; not verified
+            raise UserError("self_contact: friction is implemented in 2D only")  # in 3D
         if mesh.dim == 3:
             self.tri = boundary_triangles(mesh)
             self.neighbours = triangle_neighbours(self.tri)
@@ -1021,24 +1021,29 @@ class SelfContact(Term):
         and none stuck (friction)."""
         if self.dim == 3:
             self.held = np.full(self.nodes.size, -1, np.int64)
-        self.stick_seg = np.full(self.nodes.size, -1, np.int64)
-        self.stick_xi = np.zeros(self.nodes.size)
+        self.stick_facet = np.full(self.nodes.size, -1, np.int64)
+        self.stick_lam = np.zeros((self.nodes.size, self.dim))
         self.dissipated = 0.0                         # N·mm
         self.history: list[dict] = []
 
+    @property
+    def facets(self) -> np.ndarray:
+        """The boundary's segments (2D) or triangles (3D)."""
+        return self.tri if self.dim == 3 else self.seg
+
     def _friction(self, x, pair, gap):
-        return segment_friction(x, self.seg, self.nodes, pair, gap, self.stick_seg,
-                                self.stick_xi, self.stiffness, self.k_t, self.mu, x.size,
-                                1e-7 * float(np.ptp(self.X, axis=0).max()))
+        return facet_friction(x, self.facets, self.nodes, pair, gap, self.stick_facet,
+                              self.stick_lam, self.stiffness, self.k_t, self.mu, x.size,
+                              1e-7 * float(np.ptp(self.X, axis=0).max()))
 
     def commit(self, u, t):
         if self.mu == 0:
             return
-        x = self.X + u.reshape(-1, 2)
+        x = self.X + u.reshape(-1, self.dim)
         pair, gap = self.pairs(u)
         R, _, _, _, slipping, force = self._friction(x, pair, gap)
-        self.stick_seg, self.stick_xi, slid = segment_stick_return(
-            x, self.seg, self.nodes, pair, gap, self.stick_seg, self.stick_xi,
+        self.stick_facet, self.stick_lam, slid = facet_stick_return(
+            x, self.facets, self.nodes, pair, gap, self.stick_facet, self.stick_lam,
             self.stiffness, self.k_t, self.mu)
         self.dissipated += float(np.sum(self.mu * self.stiffness * np.abs(gap) * slid))
         on = pair >= 0
@@ -1056,19 +1061,21 @@ class SelfContact(Term):
         return out
 
     def evaluate(self, u, t):
+        x = self.X + u.reshape(-1, self.dim)
         if self.dim == 3:
             pair, gap, feature = self._pairs3(u)
-            return node_triangle_penalty(self.X + u.reshape(-1, 3), self.tri, self.nodes, pair,
-                                         gap, feature, self.stiffness, u.size, self.step)
-        pair, gap = self.pairs(u)
-        m = int(np.count_nonzero(pair >= 0))
-        R = np.zeros(u.size)
-        rows = np.empty(36 * m, np.int64)
-        cols = np.empty(36 * m, np.int64)
-        vals = np.empty(36 * m)
-        x = self.X + u.reshape(-1, 2)
-        node_segment_penalty(x, self.seg, self.nodes, pair, gap, self.stiffness, R, rows,
-                             cols, vals)
+            R, rows, cols, vals = node_triangle_penalty(x, self.tri, self.nodes, pair, gap,
+                                                        feature, self.stiffness, u.size,
+                                                        self.step)
+        else:
+            pair, gap = self.pairs(u)
+            m = int(np.count_nonzero(pair >= 0))
+            R = np.zeros(u.size)
+            rows = np.empty(36 * m, np.int64)
+            cols = np.empty(36 * m, np.int64)
+            vals = np.empty(36 * m)
+            node_segment_penalty(x, self.seg, self.nodes, pair, gap, self.stiffness, R,
+                                 rows, cols, vals)
         if self.mu == 0:
             return R, rows, cols, vals
         Rf, fr, fc, fv, _, _ = self._friction(x, pair, gap)

@@ -487,94 +487,113 @@ def interpenetration(mesh, x: np.ndarray, exclude: float) -> float:
     return worst
 
 
-# --- friction on 2D self-contact -------------------------------------------------------
+# --- friction on self-contact (2D segments, 3D triangles) -----------------------------
 
-def _segment_friction(y, xi0, k, k_t, mu, slip):
-    """Forces (10,) on (p, a, b, a0, b0) of one node p against segment ab, stuck at the
-    point ξ0 of segment a0b0: the spring k_t along ab's tangent from that point to p,
-    capped at μ k|g| (``slip``: the capped branch; g p's signed distance from ab),
-    applied at p and, opposite, at p's projection on ab. y: the five nodes' positions
-    (10,)."""
-    xp, xa, xb, xa0, xb0 = y[0:2], y[2:4], y[4:6], y[6:8], y[8:10]
-    t = xb - xa
-    L = np.sqrt(t @ t)
-    t = t / L
-    w = xp - xa
-    xi = (w @ t) / L
-    d = (xp - ((1.0 - xi0) * xa0 + xi0 * xb0)) @ t
-    g = w[0] * t[1] - w[1] * t[0]
-    f = -mu * k * max(-g, 0.0) * np.sign(d) if slip else -k_t * d
-    out = np.zeros(10)
-    out[0:2] = f * t
-    out[2:4] = -(1.0 - xi) * f * t
-    out[4:6] = -xi * f * t
-    return out
+def _facet_frame(F):
+    """Outward unit normal of a facet (segment (2, 2) or triangle (3, 3)) with its nodes'
+    positions F, the body on the segment's left / the triangle's normal out."""
+    if F.shape[1] == 2:
+        t = F[1] - F[0]
+        n = np.array([t[1], -t[0]])
+    else:
+        n = np.cross(F[1] - F[0], F[2] - F[0])
+    return n / np.linalg.norm(n)
 
 
-def segment_friction(x, seg, nodes, pair, gap, stick_seg, stick_xi, k, k_t, mu, ndof,
-                     step):
-    """Coulomb friction of 2D self-contact: (R (ndof,), rows, cols, vals, slipping (nb,),
-    tangential force (nb,)). A node in contact that stuck at a point of the boundary at the
-    last accepted step (``stick_seg``, ``stick_xi``: segment and parameter, −1: none)
-    is held to it along its segment's tangent by k_t, up to μ × its normal force; its
-    reaction acts at the node's projection. The tangent: central differences of each
-    pair's forces on its ≤ 5 nodes, the stick/slip branch held."""
+def facet_coordinates(F, q):
+    """The facet's affine coordinates λ (m,) of the foot of q on the facet's line/plane
+    (λ may leave [0, 1]: the point lies beyond the facet)."""
+    E = (F[1:] - F[0]).T
+    lam = np.linalg.lstsq(E, q - F[0], rcond=None)[0]
+    return np.concatenate([[1.0 - lam.sum()], lam])
+
+
+def _facet_friction(y, dim, m, lam0, k, k_t, mu, slip):
+    """Forces ((1 + 2m)·dim,) on (p, the facet's m nodes, the stick facet's m nodes) of
+    node p against a facet, stuck at the point λ0 of the stick facet: the spring k_t
+    from that point to p within the facet's plane, capped at μ k|g| (``slip``: the
+    capped branch; g p's signed distance from the facet), applied at p and, opposite,
+    at p's foot on the facet. y: the nodes' positions, flat."""
+    pts = y.reshape(-1, dim)
+    xp, F, S = pts[0], pts[1:1 + m], pts[1 + m:]
+    n = _facet_frame(F)
+    g = (xp - F[0]) @ n
+    d = xp - lam0 @ S
+    d = d - (d @ n) * n
+    if slip:
+        f = -mu * k * max(-g, 0.0) * d / np.linalg.norm(d)
+    else:
+        f = -k_t * d
+    lam = facet_coordinates(F, xp)
+    out = np.zeros_like(pts)
+    out[0] = f
+    out[1:1 + m] = -lam[:, None] * f
+    return out.ravel()
+
+
+def facet_friction(x, facets, nodes, pair, gap, stick_facet, stick_lam, k, k_t, mu, ndof,
+                   step):
+    """Coulomb friction of self-contact: (R (ndof,), rows, cols, vals, slipping (nb,),
+    tangential force (nb,)). A node in contact that stuck at a point of the boundary at
+    the last accepted step (``stick_facet`` −1: none; ``stick_lam``: the point's affine
+    coordinates on it) is held to it within its facet's plane by k_t, up to μ × its
+    normal force; its reaction acts at the node's foot. The tangent: central
+    differences of each pair's forces, the stick/slip branch held."""
+    dim, m = x.shape[1], facets.shape[1]
     R = np.zeros(ndof)
     rows, cols, vals = [], [], []
     slipping = np.zeros(nodes.size, bool)
     force = np.zeros(nodes.size)
-    for m in np.flatnonzero((pair >= 0) & (stick_seg >= 0)):
-        who = np.concatenate([[nodes[m]], seg[pair[m]], seg[stick_seg[m]]])
+    for q in np.flatnonzero((pair >= 0) & (stick_facet >= 0)):
+        who = np.concatenate([[nodes[q]], facets[pair[q]], facets[stick_facet[q]]])
         y = x[who].ravel()
-        t = x[who[2]] - x[who[1]]
-        t = t / np.linalg.norm(t)
-        d = (x[who[0]] - ((1 - stick_xi[m]) * x[who[3]] + stick_xi[m] * x[who[4]])) @ t
-        slip = k_t * abs(d) > mu * k * abs(gap[m])
-        slipping[m] = slip
-        f = _segment_friction(y, stick_xi[m], k, k_t, mu, slip)
-        force[m] = abs(f[0:2] @ t)
-        dofs = (who[:, None] * 2 + np.arange(2)).ravel()
+        lam0 = stick_lam[q, :m]
+        n = _facet_frame(x[facets[pair[q]]])
+        d = x[nodes[q]] - lam0 @ x[facets[stick_facet[q]]]
+        d = d - (d @ n) * n
+        slip = k_t * np.linalg.norm(d) > mu * k * abs(gap[q])
+        slipping[q] = slip
+        f = _facet_friction(y, dim, m, lam0, k, k_t, mu, slip)
+        force[q] = np.linalg.norm(f[:dim])
+        dofs = (who[:, None] * dim + np.arange(dim)).ravel()
         np.add.at(R, dofs, -f)
-        J = np.empty((10, 10))
-        for j in range(10):
-            e = np.zeros(10)
+        J = np.empty((y.size, y.size))
+        for j in range(y.size):
+            e = np.zeros(y.size)
             e[j] = step
-            J[:, j] = -(_segment_friction(y + e, stick_xi[m], k, k_t, mu, slip)
-                        - _segment_friction(y - e, stick_xi[m], k, k_t, mu, slip)) \
-                / (2 * step)
-        rows.append(np.repeat(dofs, 10))
-        cols.append(np.tile(dofs, 10))
+            J[:, j] = -(_facet_friction(y + e, dim, m, lam0, k, k_t, mu, slip)
+                        - _facet_friction(y - e, dim, m, lam0, k, k_t, mu, slip)) / (2 * step)
+        rows.append(np.repeat(dofs, y.size))
+        cols.append(np.tile(dofs, y.size))
         vals.append(J.ravel())
     cat = (lambda a, dt: np.concatenate(a) if a else np.zeros(0, dt))
     return (R, cat(rows, np.int64), cat(cols, np.int64), cat(vals, float), slipping,
             force)
 
 
-def segment_stick_return(x, seg, nodes, pair, gap, stick_seg, stick_xi, k, k_t, mu):
-    """The stick points after an accepted step (segment, parameter) and each node's slip
-    (mm): a node that slipped is put back μ k|g|/k_t behind itself along its segment, a
-    stuck one keeps its point (re-expressed on its current segment), a new contact sticks
-    where it touched, a node out of contact forgets its point."""
-    new_seg = np.full(nodes.size, -1, np.int64)
-    new_xi = np.zeros(nodes.size)
+def facet_stick_return(x, facets, nodes, pair, gap, stick_facet, stick_lam, k, k_t, mu):
+    """The stick points after an accepted step (facet, affine coordinates (nb, m)) and
+    each node's slip (mm): a node that slipped is put back μ k|g|/k_t behind itself
+    within its facet's plane, a stuck one keeps its point (re-expressed on its current
+    facet), a new contact sticks where it touched, a node out of contact forgets it."""
+    m = facets.shape[1]
+    new_facet = np.full(nodes.size, -1, np.int64)
+    new_lam = np.zeros((nodes.size, m))
     slid = np.zeros(nodes.size)
-    for m in np.flatnonzero(pair >= 0):
-        a, b = seg[pair[m]]
-        t = x[b] - x[a]
-        L = np.linalg.norm(t)
-        t = t / L
-        xi = ((x[nodes[m]] - x[a]) @ t) / L
-        new_seg[m] = pair[m]
-        if stick_seg[m] < 0:
-            new_xi[m] = xi
+    for q in np.flatnonzero(pair >= 0):
+        F = x[facets[pair[q]]]
+        xp = x[nodes[q]]
+        new_facet[q] = pair[q]
+        if stick_facet[q] < 0:
+            new_lam[q] = facet_coordinates(F, xp)
             continue
-        a0, b0 = seg[stick_seg[m]]
-        xs = (1 - stick_xi[m]) * x[a0] + stick_xi[m] * x[b0]
-        d = (x[nodes[m]] - xs) @ t
-        limit = mu * k * abs(gap[m]) / k_t
-        if abs(d) > limit:
-            slid[m] = abs(d) - limit
-            new_xi[m] = xi - np.sign(d) * limit / L
-        else:
-            new_xi[m] = ((xs - x[a]) @ t) / L
-    return new_seg, new_xi, slid
+        n = _facet_frame(F)
+        xs = stick_lam[q] @ x[facets[stick_facet[q]]]
+        d = xp - xs
+        d = d - (d @ n) * n
+        limit = mu * k * abs(gap[q]) / k_t
+        if np.linalg.norm(d) > limit:
+            slid[q] = np.linalg.norm(d) - limit
+            xs = xp - limit * d / np.linalg.norm(d)
+        new_lam[q] = facet_coordinates(F, xs)
+    return new_facet, new_lam, slid
