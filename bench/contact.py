@@ -8,6 +8,11 @@ fails on time.
 2. Two gripper fingers on a cylinder (studies/gripper_cylinder.toml): force per finger,
    on the object, contact arcs, penetration, clamp reactions against contact forces.
 3. The self-contact search and penalty: time per evaluation at 31 × 9 and 121 × 25.
+5. 3D self-contact: the 80 mm Fig. 2(b) strip in hex27 (u_z = 0; tests/test_self_contact_3d.py)
+   at 21 × 5 × 3 (median of 3) and 31 × 9 × 3 (once) — wall time, steps, Newton
+   iterations, the deepest penetration of a z layer — and its 2D plane-strain twin.
+6. Free body: the 5 g object let go in the grasp (studies/gripper_hold_model.toml,
+   41 × 21) — wall time, steps, where it hangs.
 4. Friction: the gripper grasp (studies/gripper_grasp_model.toml, 21 × 11 and 41 × 21 per
    finger) with μ = 0.5 against μ = 0 — wall time (median of 3), steps, Newton
    iterations and the holding force (the obstacle's peak force against the pull).
@@ -125,8 +130,31 @@ def grasp() -> None:
                   f"holding force {force:.4f} N")
 
 
+def self_contact_3d() -> None:
+    sys.path.insert(0, str(ROOT / "tests"))
+    from test_self_contact_3d import fig2b_80mm, slices
+    print("3D self-contact, the 80 mm strip (hex27, u_z = 0) against 2D plane strain:")
+    for nodes, repeats in (((21, 5), 3), ((31, 9), 1)):
+        t2, _, (mesh2, x2, _, r2) = median_time(lambda: fig2b_80mm(2, True, nodes), repeats)
+        t3, _, (mesh3, x3, _, r3) = median_time(lambda: fig2b_80mm(3, True, nodes), repeats)
+        depth = max(interpenetration(mesh2, y, 6.0) for y in slices(mesh3, x3, mesh2))
+        print(f"  {nodes[0]} × {nodes[1]} (× 3): 3D {t3:6.2f} s, {int(r3.stats['steps'])} steps, "
+              f"{int(r3.stats['newton_iterations'])} Newton, deepest {depth:.1e} mm; "
+              f"2D {t2:5.2f} s, {int(r2.stats['steps'])} steps")
+
+
+def free_body() -> None:
+    spec = load_model(STUDIES / "gripper_hold_model.toml", PLUGINS)
+    t, _, r = median_time(lambda: spec.model.simulate(spec.times, spec.options), repeats=1)
+    last = spec.model.terms[0].history[-1]
+    print(f"free 5 g object in the grasp (41 × 21): {t:.1f} s, {int(r.stats['steps'])} steps, "
+          f"hangs {last['offset'][0]:.3f} mm down, carried {last['force'][0]:.5f} N")
+
+
 if __name__ == "__main__":
     self_contact_cases()
     gripper()
     kernel_time()
     grasp()
+    self_contact_3d()
+    free_body()

@@ -56,16 +56,17 @@ def test_the_residual_is_the_energys_gradient_and_the_tangent_its_derivative():
         assert np.allclose(K @ d, fd, rtol=1e-5, atol=1e-6 * np.abs(fd).max())
 
 
-def _fig2b_80mm(dim, contact):
+def fig2b_80mm(dim, contact, nodes=(21, 5)):
     """studies/fig2b_{forward,contact}.toml made 80 mm long on a 21 × 5 grid (3D: × 3
     along z over 2 mm, every node held in z, the free-body support on every z copy):
-    (mesh, final positions, the contact term or None)."""
+    (mesh, final positions, the contact term or None, the result). bench/contact.py
+    times it."""
     data = read_model_data(STUDIES / ("fig2b_contact.toml" if contact else "fig2b_forward.toml"))
     data["geometry"]["length"] = 80.0
-    data["mesh"]["nodes"] = [21, 5]
+    data["mesh"]["nodes"] = list(nodes)
     data["model"]["stimulus_zz"] = True             # 3D swells along z too
     if dim == 3:
-        data["mesh"]["nodes"] = [21, 5, 3]
+        data["mesh"]["nodes"] = [*nodes, 3]
         data["mesh"]["element"] = "hex27"
         data["model"]["width"] = 2.0
     spec = build_model(data, STUDIES / "fig2b_contact.toml", fourdp.plugin_manager())
@@ -82,7 +83,7 @@ def _fig2b_80mm(dim, contact):
     return model.mesh, res.positions[-1], (model.terms[0] if contact else None), res
 
 
-def _slices(mesh3, x3, mesh2):
+def slices(mesh3, x3, mesh2):
     """The 3D positions (x, y) of each z layer in the 2D mesh's node order."""
     X2, X3 = mesh2.X, mesh3.X
     order2 = np.lexsort((X2[:, 1], X2[:, 0]))
@@ -104,14 +105,14 @@ def test_a_3d_strip_curling_into_itself_stops_at_its_surface_as_in_plane_strain(
     stays in the mirror-symmetric state (both top corners just inside each other, 2 nodes
     in contact) while the 3D one, whose triangles are not mirror-symmetric, settles with
     one end's top edge on the other's end face (measured: 0.43 mm, force +2%)."""
-    mesh2, free2, _, _ = _fig2b_80mm(2, contact=False)
-    mesh3, free3, _, _ = _fig2b_80mm(3, contact=False)
+    mesh2, free2, _, _ = fig2b_80mm(2, contact=False)
+    mesh3, free3, _, _ = fig2b_80mm(3, contact=False)
     assert interpenetration(mesh2, free2, 6.0) > 1.0         # measured: 1.59 mm
-    for y in _slices(mesh3, free3, mesh2):
+    for y in slices(mesh3, free3, mesh2):
         assert np.abs(y - free2).max() < 1e-9
-    _, x2, term2, res2 = _fig2b_80mm(2, contact=True)
-    _, x3, term3, res3 = _fig2b_80mm(3, contact=True)
-    for y in _slices(mesh3, x3, mesh2):
+    _, x2, term2, res2 = fig2b_80mm(2, contact=True)
+    _, x3, term3, res3 = fig2b_80mm(3, contact=True)
+    for y in slices(mesh3, x3, mesh2):
         assert interpenetration(mesh2, y, 6.0) < 0.001 * 4.0
         shift = (y - x2).mean(axis=0)                # the free ring's position is arbitrary
         assert np.abs(y - x2 - shift).max() < 0.5

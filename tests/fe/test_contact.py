@@ -21,12 +21,13 @@ def _strip(length=40.0, nodes=(21, 5), element="quad9", base=None):
 @pytest.mark.parametrize("base", [None, Base("block", 10.0, 7.0, 4, 4)])
 def test_the_thinnest_wall_is_the_strips_thickness_even_on_a_block(base):
     """A 2 mm strip is 2 mm thick whether or not it is printed onto a 9 mm tall block
-    (2D segments); a 3D box 4 × 2 × 3 mm is 2 mm thick (its triangles)."""
+    (2D segments); a 3D box 4 × 2 × 1 mm is 2 mm thick across its layers (its
+    triangles), not its 1 mm width."""
     mesh = _strip(base=base)
     assert contact.wall_thickness(mesh.X, contact.boundary_segments(mesh),
                                   contact.bodies(mesh)) == \
         pytest.approx(2.0, rel=1e-12)
-    box = fourdp.strip_mesh(4.0, [("a", 2.0)], nodes=(5, 3, 4), element="hex8", width=3.0)
+    box = fourdp.strip_mesh(4.0, [("a", 2.0)], nodes=(5, 3, 4), element="hex8", width=1.0)
     assert contact.wall_thickness(box.X, boundary_triangles(box), contact.bodies(box)) == \
         pytest.approx(2.0)
 

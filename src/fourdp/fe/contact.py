@@ -223,12 +223,13 @@ def bodies(mesh) -> np.ndarray:
 
 
 def wall_thickness(X: np.ndarray, facets: np.ndarray, body: np.ndarray) -> float | None:
-    """The thinnest wall of a part as printed (mm): the least distance between the
-    centres of two boundary facets (segments, triangles; oriented, normal out) of one
-    body (``body``: each node's) whose normals are more than 120° apart — a strip's top
-    facet and the bottom one below it; two bodies facing each other are no wall. None
-    when no facet has an opposed one among its 32 nearest (a thick block). A body's
-    extent would not do: a strip printed onto a fixed block is as tall as the block."""
+    """The thinnest wall of a part as printed, across its layers (mm): the least distance
+    between the centres of two boundary facets (segments, triangles; oriented, normal
+    out) of one body (``body``: each node's) whose normals are more than 120° apart and
+    within 30° of ±y — a strip's top facet and the bottom one below it; two bodies facing
+    each other are no wall, nor a 3D strip's width. None when no facet has an opposed one
+    among its 128 nearest (a thick block). A body's extent would not do: a strip printed
+    onto a fixed block is as tall as the block."""
     from scipy.spatial import cKDTree      # here: loading the plugins must stay cheap
     corners = X[facets]
     centre = corners.mean(axis=1)
@@ -238,10 +239,11 @@ def wall_thickness(X: np.ndarray, facets: np.ndarray, body: np.ndarray) -> float
     else:
         normal = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
     normal /= np.linalg.norm(normal, axis=1, keepdims=True)
-    dist, near = cKDTree(centre).query(centre, k=min(33, len(centre)))
+    dist, near = cKDTree(centre).query(centre, k=min(129, len(centre)))
     owner = body[facets[:, 0]]
+    across = np.abs(normal[:, 1]) > np.cos(np.radians(30.0))
     opposed = (np.einsum("fd,fkd->fk", normal, normal[near]) < -FACING) & \
-        (owner[near] == owner[:, None])
+        (owner[near] == owner[:, None]) & across[:, None] & across[near]
     return float(dist[opposed].min()) if opposed.any() else None
 
 
