@@ -238,3 +238,22 @@ def test_model_fixed_nodes_and_node_set_names():
     np.testing.assert_allclose(model.constraints.rhs(0.0)[-1], 0.5)
     with pytest.raises(UserError, match="unknown node set"):
         model.fix("lft")
+
+
+def test_a_part_left_free_to_slide_stops_with_a_one_line_reason():
+    """studies/fig2b_forward.toml in 3D with every node held along z only, nothing
+    against x–y motion: the rigid motion lets the local error never meet the tolerance;
+    the run stops saying so (it used to end in a ZeroDivisionError once the step fell
+    below round-off)."""
+    from pathlib import Path
+
+    from fourdp.modelfile import build_model, read_model_data
+    source = Path(__file__).resolve().parents[2] / "studies" / "fig2b_forward.toml"
+    data = read_model_data(source)
+    data["mesh"]["nodes"] = [11, 3, 2]
+    data["mesh"]["element"] = "hex8"
+    data["model"]["width"] = 2.0
+    spec = build_model(data, source, fourdp.plugin_manager())
+    spec.model.fix(np.arange(spec.model.mesh.n_nodes), [2])
+    with pytest.raises(fourdp.SolverError, match="rigid motion"):
+        spec.model.simulate(spec.times, spec.options)
