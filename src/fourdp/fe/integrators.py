@@ -775,9 +775,9 @@ def _implicit(model, times, opt, progress, observer=None, schedule=None):
         if err > 1.0 and schedule is None:
             solver.stats["rejected_error"] += 1
             dt *= max(0.2, 0.9 * err ** (-1.0 / (order + 1)))
-            if dt < 1e-10 * span:       # the error never meets the tolerance
-                raise SolverError(
-                    f"the step size fell below {1e-10 * span:.3g} s at t = {t:.6g} s: the "
+            if dt < 1e3 * np.finfo(float).eps * max(abs(t), span):   # round-off: no
+                raise SolverError(                                       # step advances
+                    f"the step size fell to round-off ({dt:.3g} s) at t = {t:.6g} s: the "
                     "local error never meets the tolerance — is the part held against every "
                     "rigid motion (a free part with constraints gets no automatic support)?",
                     time=t)
