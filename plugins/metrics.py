@@ -614,7 +614,7 @@ class ObstacleForce(fourdp.Metric):
         return carried
 
     def gradient(self, positions, model):
-        raise UserError("obstacle_force depends on the run's history, not on the final "
+        raise UserError(f"{self.name} depends on the run's history, not on the final "
                         "shape: it has no gradient; use a derivative-free optimiser",
                         field="name")
 

@@ -68,8 +68,7 @@ from fourdp.fe.contact import (bodies, boundary_edges, boundary_node_segments,
                                node_friction, node_obstacle, node_segment_pairs,
                                node_segment_penalty, plane_gap, facet_friction,
                                facet_stick_return, wall_thickness)
-from fourdp.fe.contact3d import (boundary_triangles, node_triangle_pairs,
-                                 node_triangle_penalty, triangle_neighbours)
+from fourdp.fe.contact3d import boundary_surface, node_triangle_pairs, node_triangle_penalty
 from fourdp.fe.terms import Term
 
 
@@ -464,16 +463,12 @@ class _Obstacle(Term):
     def evaluate(self, u, t):
         if not self.free(t):
             return self._evaluate_at(u, self.offset(t))
-        c, (R, rows, cols, vals), K_sum = self._free_solve(u, t)
+        c, (R, rows, cols, vals), (on, B) = self._free_solve(u, t)
         if c is None:
             raise NoEquilibrium(f"{self.kind}: nothing holds the free body at t = {t:g} s")
         # condensed: K_ij = K_i δ_ij − K_i (Σ K)⁻¹ K_j over the nodes in contact
         d = self.dim
-        node = rows // d
-        on, slot = np.unique(node, return_inverse=True)
-        B = np.zeros((on.size, d, d))
-        np.add.at(B, (slot, rows % d, cols % d), vals)
-        A = B @ np.linalg.pinv(K_sum)
+        A = B @ np.linalg.pinv(B.sum(axis=0))
         C = -np.einsum("iab,jbc->ijac", A, B)                          # (n, n, d, d)
         dofs = on[:, None] * d + np.arange(d)
         r = np.broadcast_to(dofs[:, None, :, None], C.shape).ravel()
@@ -483,19 +478,20 @@ class _Obstacle(Term):
 
     def _free_solve(self, u, t):
         """A free body's offset c in equilibrium with the contact at displacements u,
-        the contact's (R, rows, cols, vals) there and Σ K (dim, dim); c None when Newton
+        the contact's (R, rows, cols, vals) there and its nodal blocks (the nodes in
+        contact, their tangent blocks K_i (n, dim, dim)); c None when Newton
         finds no equilibrium (the body is not held). Newton starts where the last
         solve ended (the iterates of a step are close), and again from the last
         accepted step's offset: a diverging Newton iterate of the part may have sent
         the body far."""
         accepted = self.offset(self.load[0, 0]) if self.c is None else self.c
         for start in ([self.c_try] if self.c_try is not None else []) + [accepted]:
-            c, out, K_sum = self._free_newton(u, t, start.copy())
+            c, out, blocks = self._free_newton(u, t, start.copy())
             if c is not None:
                 self.c_try = c
-                return c, out, K_sum
+                return c, out, blocks
         self.c_try = None
-        return None, out, K_sum
+        return None, out, blocks
 
     def _free_newton(self, u, t, c):
         d = self.dim
@@ -503,12 +499,15 @@ class _Obstacle(Term):
         for _ in range(self.FREE_ITERATIONS):
             out = self._evaluate_at(u, c)
             R, rows, cols, vals = out
-            K_sum = np.zeros((d, d))
-            np.add.at(K_sum, (rows % d, cols % d), vals)
+            # nodal contact: every triplet lies in one node's block
+            on, slot = np.unique(rows // d, return_inverse=True)
+            B = np.zeros((on.size, d, d))
+            np.add.at(B, (slot, rows % d, cols % d), vals)
+            K_sum = B.sum(axis=0)
             imbalance = R.reshape(-1, d).sum(axis=0) + F
             scale = np.abs(R).sum() + np.abs(F).sum()
             if np.abs(imbalance).max() <= self.FREE_TOLERANCE * max(scale, 1e-300):
-                return c, out, K_sum
+                return c, out, (on, B)
             if np.any(K_sum):
                 c = c + np.linalg.lstsq(K_sum, imbalance, rcond=1e-12)[0]
                 continue
@@ -518,7 +517,7 @@ class _Obstacle(Term):
             if not np.any(F) or g.min() <= 0 or g.min() > 1e3 * np.ptp(self.X, axis=0).max():
                 break
             c = c + g.min() * F / np.linalg.norm(F)
-        return None, out, K_sum
+        return None, out, (on, B)
 
     def _evaluate_at(self, u, c):
         """The contact's residual and tangent triplets with the obstacle at offset c."""
@@ -977,11 +976,11 @@ class SelfContact(Term):
     def setup(self, model):
         super().setup(model)
         mesh = model.mesh
-        if mesh.dim == 3 and self.mu > 0:      # the facet law is general; not verified
-            raise UserError("self_contact: friction is implemented in 2D only")  # in 3D
+        if mesh.dim == 3 and self.mu > 0:      # the facet law is general, unverified in 3D
+            raise UserError("self_contact: friction is implemented in 2D only")
         if mesh.dim == 3:
-            self.tri = boundary_triangles(mesh)
-            self.neighbours = triangle_neighbours(self.tri)
+            self.surface = boundary_surface(mesh)
+            self.tri = self.surface.tri
             nodes = np.unique(self.tri)
             self.step = 1e-7 * float(np.ptp(mesh.X, axis=0).max())
         else:
@@ -994,7 +993,7 @@ class SelfContact(Term):
         if mesh.dim == 2:
             self.adjacent = np.ascontiguousarray(adjacent[keep])
         self.body = bodies(mesh)
-        thickness = wall_thickness(mesh.X, self.tri if mesh.dim == 3 else self.seg, self.body) or \
+        thickness = wall_thickness(mesh.X, self.facets, self.body) or \
             min(float(np.ptp(mesh.X[self.body == b, 1])) for b in range(self.body.max() + 1))
         self.exclude_mm = float(self.exclude) if self.exclude else 1.5 * thickness
         self.depth_mm = float(self.depth) if self.depth else 0.5 * thickness
@@ -1054,9 +1053,8 @@ class SelfContact(Term):
                                  slipping=self.nodes[slipping], dissipated=self.dissipated))
 
     def _pairs3(self, u):
-        out = node_triangle_pairs(self.X + u.reshape(-1, 3), self.X, self.body, self.tri,
-                                  self.neighbours, self.nodes, self.depth_mm, self.exclude_mm,
-                                  self.held)
+        out = node_triangle_pairs(self.X + u.reshape(-1, 3), self.X, self.body, self.surface,
+                                  self.nodes, self.depth_mm, self.exclude_mm, self.held)
         self.held = out[0]
         return out
 

@@ -85,11 +85,14 @@ class DesignSpec:
     prefix: str = "design"          # where the [design] table sits in ``source`` (errors)
 
     @property
+    def optimised_metrics(self) -> list:
+        """The metrics the optimiser sees: the objectives', then the constraints'."""
+        return [o.metric for o in self.objectives] + list(self.constraint_metrics)
+
+    @property
     def metrics(self) -> list:
-        """Every metric one simulation measures: the objectives', the constraints', then
-        the recorded ones'."""
-        return [o.metric for o in self.objectives] + list(self.constraint_metrics) + \
-            [metric for _, metric in self.recorded]
+        """Every metric one simulation measures: the optimised ones, then the recorded."""
+        return self.optimised_metrics + [metric for _, metric in self.recorded]
 
 
 def load_design(path: str | Path, plugins: Plugins | None = None) -> DesignSpec:

@@ -109,9 +109,9 @@ class DesignSimulator:
                              result.times)[-1]
         jac = res = rjac = None
         if gradient:
-            optimised = spec.metrics[:len(spec.metrics) - len(spec.recorded)]
-            jac = np.array([metric_sensitivity(m, sens) for m in optimised]
-                           + [np.full(x.size, np.nan)] * len(spec.recorded))  # not needed
+            # recorded metrics are not optimised: no derivative asked (NaN rows)
+            jac = np.array([metric_sensitivity(m, sens) for m in spec.optimised_metrics]
+                           + [np.full(x.size, np.nan)] * len(spec.recorded))
             res, rjac = _residuals(spec.objectives, metrics, jac, sens, result, ms.model)
         self.last_model, self.last_result, self.last_x = ms.model, result, x.copy()
         return Simulated(metrics, float(signed), result.final, result.stats, jac,

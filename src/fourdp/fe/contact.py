@@ -15,8 +15,8 @@ quadratically once the set of nodes in contact settles):
     g = ((x_p − x_a) × (x_b − x_a)) / |x_b − x_a|, negative inside. A node is paired with
     the segment it penetrates least among those that (i) it projects onto, (ii) it lies
     less than ``depth`` behind, (iii) faces it (the outward normal of one of the node's
-    two segments more than 120° from its own) and (iv) were at least ``exclude`` mm away in the as-printed shape if on the same
-    body — which drops a node's own and neighbouring segments and the opposite face of a
+    two segments more than 120° from its own) and (iv) were at least ``exclude`` mm away
+    in the as-printed shape if on the same body — which drops a node's own and neighbouring segments and the opposite face of a
     thin strip; two bodies of one mesh (two fingers) are never excluded. Candidates come
     from a uniform grid of segment midpoints (cell ≥ half the longest segment + depth, so
     a node's segments lie in its own or the 8 neighbouring cells).
@@ -222,6 +222,18 @@ def bodies(mesh) -> np.ndarray:
     return connected_components(graph, directed=False)[1].astype(np.int64)
 
 
+def facet_normals(F: np.ndarray) -> np.ndarray:
+    """Outward unit normals (..., d) of facets with corner positions F (..., m, d): a
+    segment's (2D, the body on its left) or a triangle's (3D, corners counter-clockwise
+    seen from outside)."""
+    if F.shape[-1] == 2:
+        t = F[..., 1, :] - F[..., 0, :]
+        n = np.stack([t[..., 1], -t[..., 0]], axis=-1)
+    else:
+        n = np.cross(F[..., 1, :] - F[..., 0, :], F[..., 2, :] - F[..., 0, :])
+    return n / np.linalg.norm(n, axis=-1, keepdims=True)
+
+
 def wall_thickness(X: np.ndarray, facets: np.ndarray, body: np.ndarray) -> float | None:
     """The thinnest wall of a part as printed, across its layers (mm): the least distance
     between the centres of two boundary facets (segments, triangles; oriented, normal
@@ -233,12 +245,7 @@ def wall_thickness(X: np.ndarray, facets: np.ndarray, body: np.ndarray) -> float
     from scipy.spatial import cKDTree      # here: loading the plugins must stay cheap
     corners = X[facets]
     centre = corners.mean(axis=1)
-    if X.shape[1] == 2:
-        d = corners[:, 1] - corners[:, 0]
-        normal = np.column_stack([d[:, 1], -d[:, 0]])
-    else:
-        normal = np.cross(corners[:, 1] - corners[:, 0], corners[:, 2] - corners[:, 0])
-    normal /= np.linalg.norm(normal, axis=1, keepdims=True)
+    normal = facet_normals(corners)
     dist, near = cKDTree(centre).query(centre, k=min(129, len(centre)))
     owner = body[facets[:, 0]]
     across = np.abs(normal[:, 1]) > np.cos(np.radians(30.0))
@@ -338,11 +345,12 @@ def node_segment_pairs(x, X, body, seg, nodes, adjacent, depth, exclude, pair, g
         p = nodes[k]
         pair[k] = -1
         gap[k] = 0.0
-        # the node's outward normals: its adjacent segments'
-        m = np.zeros((2, 2))
-        for j in range(2):
-            if adjacent[k, j] >= 0:
-                m[j, 0], m[j, 1] = _outward(x, seg, adjacent[k, j])
+        # the node's outward normals: its adjacent segments' (none: zero)
+        m00 = m01 = m10 = m11 = 0.0
+        if adjacent[k, 0] >= 0:
+            m00, m01 = _outward(x, seg, adjacent[k, 0])
+        if adjacent[k, 1] >= 0:
+            m10, m11 = _outward(x, seg, adjacent[k, 1])
         c0 = int(np.floor((x[p, 0] - lo0) / cell))
         c1 = int(np.floor((x[p, 1] - lo1) / cell))
         best = -np.inf
@@ -364,8 +372,7 @@ def node_segment_pairs(x, X, body, seg, nodes, adjacent, depth, exclude, pair, g
                     if g >= 0.0 or g <= -depth or g <= best:
                         continue
                     L = np.sqrt(L2)        # facing: one of the node's segments opposed
-                    if min(m[0, 0] * t1 - m[0, 1] * t0, m[1, 0] * t1 - m[1, 1] * t0) \
-                            >= -FACING * L:
+                    if min(m00 * t1 - m01 * t0, m10 * t1 - m11 * t0) >= -FACING * L:
                         continue
                     if body[p] == body[a] and _point_segment_distance(
                             X[p, 0], X[p, 1], X[a, 0], X[a, 1], X[b, 0], X[b, 1]) < exclude:
@@ -491,15 +498,10 @@ def interpenetration(mesh, x: np.ndarray, exclude: float) -> float:
 
 # --- friction on self-contact (2D segments, 3D triangles) -----------------------------
 
-def _facet_frame(F):
-    """Outward unit normal of a facet (segment (2, 2) or triangle (3, 3)) with its nodes'
-    positions F, the body on the segment's left / the triangle's normal out."""
-    if F.shape[1] == 2:
-        t = F[1] - F[0]
-        n = np.array([t[1], -t[0]])
-    else:
-        n = np.cross(F[1] - F[0], F[2] - F[0])
-    return n / np.linalg.norm(n)
+def _in_plane(F, d):
+    """d (d,) without its component along the facet's normal (F: its corners)."""
+    n = facet_normals(F)
+    return d - (d @ n) * n
 
 
 def facet_coordinates(F, q):
@@ -518,10 +520,8 @@ def _facet_friction(y, dim, m, lam0, k, k_t, mu, slip):
     at p's foot on the facet. y: the nodes' positions, flat."""
     pts = y.reshape(-1, dim)
     xp, F, S = pts[0], pts[1:1 + m], pts[1 + m:]
-    n = _facet_frame(F)
-    g = (xp - F[0]) @ n
-    d = xp - lam0 @ S
-    d = d - (d @ n) * n
+    g = (xp - F[0]) @ facet_normals(F)
+    d = _in_plane(F, xp - lam0 @ S)
     if slip:
         f = -mu * k * max(-g, 0.0) * d / np.linalg.norm(d)
     else:
@@ -549,10 +549,8 @@ def facet_friction(x, facets, nodes, pair, gap, stick_facet, stick_lam, k, k_t, 
     for q in np.flatnonzero((pair >= 0) & (stick_facet >= 0)):
         who = np.concatenate([[nodes[q]], facets[pair[q]], facets[stick_facet[q]]])
         y = x[who].ravel()
-        lam0 = stick_lam[q, :m]
-        n = _facet_frame(x[facets[pair[q]]])
-        d = x[nodes[q]] - lam0 @ x[facets[stick_facet[q]]]
-        d = d - (d @ n) * n
+        lam0 = stick_lam[q]
+        d = _in_plane(x[facets[pair[q]]], x[nodes[q]] - lam0 @ x[facets[stick_facet[q]]])
         slip = k_t * np.linalg.norm(d) > mu * k * abs(gap[q])
         slipping[q] = slip
         f = _facet_friction(y, dim, m, lam0, k, k_t, mu, slip)
@@ -589,10 +587,8 @@ def facet_stick_return(x, facets, nodes, pair, gap, stick_facet, stick_lam, k, k
         if stick_facet[q] < 0:
             new_lam[q] = facet_coordinates(F, xp)
             continue
-        n = _facet_frame(F)
         xs = stick_lam[q] @ x[facets[stick_facet[q]]]
-        d = xp - xs
-        d = d - (d @ n) * n
+        d = _in_plane(F, xp - xs)
         limit = mu * k * abs(gap[q]) / k_t
         if np.linalg.norm(d) > limit:
             slid[q] = np.linalg.norm(d) - limit

@@ -5,8 +5,8 @@ node grid into triangles (hex8: 2 a face, hex27: 8), each oriented with its norm
 of the part. A probing boundary node x_p is compared with the triangles near it that
 (i) face it (one of the node's own triangles more than 120° from it — an end face's
 edge node faces the end face it closes onto, however much larger its top-face triangles
-are, whose area-weighted mean normal would not) and (ii) were at least ``exclude`` mm away in the as-printed
-shape if on the same body; the nearest one's closest point c — on its face, an edge or
+are, whose area-weighted mean normal would not) and (ii) were at least ``exclude`` mm
+away in the as-printed shape if on the same body; the nearest one's closest point c — on its face, an edge or
 a vertex — gives the gap g = ±|x_p − c|, negative behind the surface by that feature's
 pseudo-normal (the face's normal, the mean of an edge's two faces', a vertex's
 angle-weighted one: Bærentzen & Aanæs), so g stays continuous as a node slides over an
@@ -26,6 +26,8 @@ Verified term by term and on a whole run against 2D plane strain
 (tests/test_self_contact_3d.py).
 """
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 
@@ -84,6 +86,28 @@ def boundary_triangles(mesh) -> np.ndarray:
 def _area_vectors(x: np.ndarray, tri: np.ndarray) -> np.ndarray:
     """(x_b − x_a) × (x_c − x_a) of every triangle: outward, twice its area long."""
     return np.cross(x[tri[:, 1]] - x[tri[:, 0]], x[tri[:, 2]] - x[tri[:, 0]])
+
+
+@dataclass(frozen=True)
+class BoundarySurface:
+    """A hex mesh's boundary for the contact search, with what never changes in a run:
+    its triangles (:func:`boundary_triangles`), the triangle across each of their edges,
+    the triangles of every node, and the triangles' centres and largest radius as
+    printed (for the exclusion bound)."""
+
+    tri: np.ndarray
+    neighbours: np.ndarray
+    corner_of: np.ndarray
+    printed_centre: np.ndarray
+    printed_radius: float
+
+
+def boundary_surface(mesh) -> BoundarySurface:
+    tri = boundary_triangles(mesh)
+    centre = mesh.X[tri].mean(axis=1)
+    radius = float(np.linalg.norm(mesh.X[tri] - centre[:, None], axis=2).max())
+    return BoundarySurface(tri, triangle_neighbours(tri), node_triangles(tri, mesh.n_nodes),
+                           centre, radius)
 
 
 def node_triangles(tri: np.ndarray, n_nodes: int) -> np.ndarray:
@@ -164,8 +188,8 @@ def vertex_normals(x: np.ndarray, tri: np.ndarray, n: np.ndarray) -> np.ndarray:
     return _unit(out)
 
 
-def node_triangle_pairs(x, X, body, tri, neighbours, nodes, depth: float, exclude: float,
-                        held=None):
+def node_triangle_pairs(x, X, body, surface: BoundarySurface, nodes, depth: float,
+                        exclude: float, held=None):
     """(triangle, gap, feature) (nb,) of each probing node (triangle −1: none; feature as
     :func:`_closest`'s). The gap is
     the signed distance to the nearest candidate triangle's closest point (face, edge or
@@ -178,6 +202,7 @@ def node_triangle_pairs(x, X, body, tri, neighbours, nodes, depth: float, exclud
     vertex of a faceted face the nearest triangle flips with every Newton iterate
     between planes a hair apart, and Newton cycles without end."""
     from scipy.spatial import cKDTree      # here: loading the plugins must stay cheap
+    tri, neighbours = surface.tri, surface.neighbours
     tn = _unit(_area_vectors(x, tri))
     centroid = x[tri].mean(axis=1)
     reach = float(np.linalg.norm(x[tri] - centroid[:, None], axis=2).max()) + depth
@@ -190,14 +215,13 @@ def node_triangle_pairs(x, X, body, tri, neighbours, nodes, depth: float, exclud
     # as printed, a body's own neighbourhood (its triangles and the opposite face of a
     # thin part) is no partner: most candidates go here, before the costlier tests
     other = body[node] != body[tri[t, 0]]
-    Xc = X[tri].mean(axis=1)
-    R = float(np.linalg.norm(X[tri] - Xc[:, None], axis=2).max())
-    maybe = other | (np.linalg.norm(Xc[t] - X[node], axis=1) >= exclude - R)  # cheap bound
+    maybe = other | (np.linalg.norm(surface.printed_centre[t] - X[node], axis=1)
+                     >= exclude - surface.printed_radius)                   # cheap bound
     p, t, node, other = p[maybe], t[maybe], node[maybe], other[maybe]
     far = np.min(np.linalg.norm(X[tri[t]] - X[node][:, None], axis=2), axis=1) >= exclude
     ok = other | far
     p, t, node = p[ok], t[ok], node[ok]
-    mine = node_triangles(tri, x.shape[0])[node]                     # (m, most)
+    mine = surface.corner_of[node]                                   # (m, most)
     facing = np.where(mine >= 0, np.einsum("mkd,md->mk", tn[mine], tn[t]), 1.0).min(axis=1)
     ok = ~np.any(tri[t] == node[:, None], axis=1) & (facing < -FACING)
     p, t, node = p[ok], t[ok], node[ok]
