@@ -930,7 +930,7 @@ class SelfContact(Term):
     (node-to-segment penalty, :mod:`fourdp.fe.contact`), a 3D hex part's against its own
     boundary triangles (node-to-face, :mod:`fourdp.fe.contact3d`).
 
-    ``friction`` = μ > 0 (2D): a node in contact sticks to the point of the boundary it
+    ``friction`` = μ > 0 (2D and 3D): a node in contact sticks to the point of the boundary it
     touched at the last accepted step, held within its facet's plane by a tangential spring
     ``tangential_stiffness`` (default the stiffness) up to μ × its normal force, then
     slips (:func:`~fourdp.fe.contact.facet_friction`); each accepted step moves the
@@ -976,8 +976,6 @@ class SelfContact(Term):
     def setup(self, model):
         super().setup(model)
         mesh = model.mesh
-        if mesh.dim == 3 and self.mu > 0:      # the facet law is general, unverified in 3D
-            raise UserError("self_contact: friction is implemented in 2D only")
         if mesh.dim == 3:
             self.surface = boundary_surface(mesh)
             self.tri = self.surface.tri

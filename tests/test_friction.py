@@ -371,17 +371,19 @@ def test_the_free_bodys_condensed_tangent_is_the_derivative_of_its_residual():
         assert np.allclose(K @ d, fd, rtol=1e-5, atol=1e-6 * np.abs(fd).max())
 
 
-def stacked_blocks(press: float, D: float):
-    """Two 10 × 2 mm quad4 blocks in one mesh, the upper one (4 × 2 nodes) resting on the
-    lower one (3 × 2: no node above a node, where node-to-segment contact is degenerate):
-    the lower one's bottom fixed and x held on every node, the upper one's top pressed
-    down by ``press`` mm by t = 0.05 s and, from t = 0.1 s, dragged along x by D
-    (prescribed on all its nodes) by t = 1 s; self-contact with friction between."""
+def stacked_blocks(press: float, D: float, dim: int = 2):
+    """Two 10 × 2 mm blocks in one mesh (3D: 10 mm wide, hex8), the upper one (4 × 2
+    nodes, 3D 4 × 2 × 4) resting on the lower one (3 × 2, 3D 3 × 2 × 3: no node above a
+    node, where node-to-facet contact is degenerate): the lower one's bottom fixed and x
+    (and z) held on every node, the upper one's z held, its top pressed down by
+    ``press`` mm by t = 0.05 s and, from t = 0.1 s, dragged along x by D (prescribed on
+    all its nodes) by t = 1 s; self-contact with friction between."""
     from fourdp.fe.mesh import Mesh
     from fourdp_plugins.terms import SelfContact
-    a = fourdp.strip_mesh(10.0, [("b", 2.0)], nodes=(3, 2), element="quad4")
-    b = fourdp.strip_mesh(10.0, [("b", 2.0)], nodes=(4, 2), element="quad4")
-    mesh = Mesh(np.vstack([a.X, b.X + [0.0, 2.0 + 1e-9]]),
+    shape = dict(element="quad4") if dim == 2 else dict(element="hex8", width=10.0)
+    a = fourdp.strip_mesh(10.0, [("b", 2.0)], nodes=(3, 2, 3)[:dim], **shape)
+    b = fourdp.strip_mesh(10.0, [("b", 2.0)], nodes=(4, 2, 4)[:dim], **shape)
+    mesh = Mesh(np.vstack([a.X, b.X + [0.0, 2.0 + 1e-9, 0.0][:dim]]),
                 np.vstack([a.conn, b.conn + a.n_nodes]), a.family, a.grid_shape)
     mesh.element_sets["b"] = np.arange(mesh.n_elements)
     mesh.node_sets["body_0"] = np.arange(a.n_nodes)
@@ -391,7 +393,9 @@ def stacked_blocks(press: float, D: float):
     model.set_subregion("b", fourdp.Material("b", E=100.0, nu=0.3))
     lower, upper = mesh.node_set("body_0"), mesh.node_set("body_1")
     model.fix("bottom", [1])
-    model.fix(lower, [0])
+    model.fix(lower, [0, 2][:dim - 1])
+    if dim == 3:
+        model.fix(upper, [2])
     model.prescribe(upper, 0, History(np.array([0.0, 0.1, 1.0]), np.array([0.0, 0.0, D])))
     top = upper[mesh.X[upper, 1] > 4.0]
     model.prescribe(top, 1, History(np.array([0.0, 0.05, 1.0]), np.array([0.0, -press, -press])))
@@ -400,15 +404,22 @@ def stacked_blocks(press: float, D: float):
     return model, mesh, term, upper
 
 
+@pytest.mark.parametrize("dim", [2, 3])
 @pytest.mark.parametrize("D, slips", [(2e-4, False), (0.5, True)])
-def test_a_block_dragged_over_another_sticks_then_slips_at_mu_n(D, slips):
-    """Self-contact friction between two bodies of one mesh: dragged by 2e-4 mm the
-    upper block sticks and the friction is the interface's springs, n k_t D (n the
-    node–segment pairs, both ways round); dragged by 0.5 mm it slips and the friction is
-    μ × the normal force N the interface carries (N: the press's reaction)."""
-    model, mesh, term, upper = stacked_blocks(0.01, D)
+def test_a_block_dragged_over_another_sticks_then_slips_at_mu_n(D, slips, dim):
+    """Self-contact friction between two bodies of one mesh, 2D (node-to-segment) and
+    3D (node-to-triangle): dragged by 2e-4 mm the upper block sticks and the friction is
+    the interface's springs, n k_t D (n the node–facet pairs, both ways round); dragged
+    by 0.5 mm it slips and the friction is μ × the normal force N the interface carries
+    (N: the press's reaction). Dragged on, the nodes at the blocks' ends slide past the
+    edges of the faces they pressed on and drop — a jump in the solution, which the
+    integrator accepts and restarts from (in 3D; a 2D node off its segment drops by less
+    than the error tolerance)."""
+    model, mesh, term, upper = stacked_blocks(0.01, D, dim)
     result = model.simulate(np.linspace(0.0, 1.0, 11))
-    reactions = result.reactions.reshape(-1, 2)
+    if dim == 3 and slips:
+        assert result.stats["jumps"] >= 1
+    reactions = result.reactions.reshape(-1, dim)
     drag = reactions[upper, 0].sum()
     last = term.history[-1]
     N = last["normal_force"]
@@ -428,13 +439,14 @@ def test_a_block_dragged_over_another_sticks_then_slips_at_mu_n(D, slips):
     assert abs(drag) == pytest.approx(last["friction_force"], rel=0.01)
 
 
+@pytest.mark.parametrize("dim", [2, 3])
 @pytest.mark.parametrize("D", [2e-4, 0.5])
-def test_self_contact_friction_tangent_matches_finite_differences(D):
-    """Sticking (D = 2e-4 mm) and slipping (0.5 mm): the self-contact term's tangent,
-    normal penalty plus friction, is the derivative of its residual (central
+def test_self_contact_friction_tangent_matches_finite_differences(D, dim):
+    """Sticking (D = 2e-4 mm) and slipping (0.5 mm), 2D and 3D: the self-contact term's
+    tangent, normal penalty plus friction, is the derivative of its residual (central
     differences, the stick points of the last accepted step held) at a trial state
     dragged on by 1e-5 mm (the accepted state of a slip sits on the slip limit)."""
-    model, mesh, term, upper = stacked_blocks(0.01, D)
+    model, mesh, term, upper = stacked_blocks(0.01, D, dim)
     result = model.simulate(np.linspace(0.0, 1.0, 3))
     u = result.displacements[-1].copy()
     u[upper, 0] += 1e-5

@@ -499,9 +499,9 @@ def interpenetration(mesh, x: np.ndarray, exclude: float) -> float:
 # --- friction on self-contact (2D segments, 3D triangles) -----------------------------
 
 def _in_plane(F, d):
-    """d (d,) without its component along the facet's normal (F: its corners)."""
+    """d (..., d) without its component along the facets' normals (F: their corners)."""
     n = facet_normals(F)
-    return d - (d @ n) * n
+    return d - np.sum(d * n, axis=-1, keepdims=True) * n
 
 
 def facet_coordinates(F, q):
@@ -512,25 +512,82 @@ def facet_coordinates(F, q):
     return np.concatenate([[1.0 - lam.sum()], lam])
 
 
-def _facet_friction(y, dim, m, lam0, k, k_t, mu, slip):
-    """Forces ((1 + 2m)·dim,) on (p, the facet's m nodes, the stick facet's m nodes) of
-    node p against a facet, stuck at the point λ0 of the stick facet: the spring k_t
-    from that point to p within the facet's plane, capped at μ k|g| (``slip``: the
-    capped branch; g p's signed distance from the facet), applied at p and, opposite,
+@njit(cache=True)
+def _facet_normal(F):
+    """Outward unit normal of one facet (F: its m corners, (m, d)), as facet_normals."""
+    dim = F.shape[1]
+    n = np.empty(dim)
+    if dim == 2:
+        n[0], n[1] = F[1, 1] - F[0, 1], F[0, 0] - F[1, 0]
+    else:
+        ab, ac = F[1] - F[0], F[2] - F[0]
+        n[0] = ab[1] * ac[2] - ab[2] * ac[1]
+        n[1] = ab[2] * ac[0] - ab[0] * ac[2]
+        n[2] = ab[0] * ac[1] - ab[1] * ac[0]
+    return n / np.sqrt(np.sum(n * n))
+
+
+@njit(cache=True)
+def _affine(F, q):
+    """The facet's affine coordinates of the foot of q, as facet_coordinates."""
+    m = F.shape[0]
+    lam = np.empty(m)
+    e1, w = F[1] - F[0], q - F[0]
+    if m == 2:
+        s = np.sum(w * e1) / np.sum(e1 * e1)
+        lam[0], lam[1] = 1.0 - s, s
+    else:                                   # the normal equations of the 3 × 2 system
+        e2 = F[2] - F[0]
+        a11, a12, a22 = np.sum(e1 * e1), np.sum(e1 * e2), np.sum(e2 * e2)
+        b1, b2 = np.sum(e1 * w), np.sum(e2 * w)
+        det = a11 * a22 - a12 * a12
+        s, r = (a22 * b1 - a12 * b2) / det, (a11 * b2 - a12 * b1) / det
+        lam[0], lam[1], lam[2] = 1.0 - s - r, s, r
+    return lam
+
+
+@njit(cache=True)
+def _pair_friction(y, dim, m, lam0, k, k_t, mu, slip, out):
+    """Forces (out, ((1 + 2m)·dim,)) on (p, the facet's m nodes, the stick facet's m
+    nodes) of node p against a facet, stuck at the point λ0 of the stick facet: the
+    spring k_t from that point to p within the facet's plane, capped at μ k|g| (``slip``:
+    the capped branch; g p's signed distance from the facet), applied at p and, opposite,
     at p's foot on the facet. y: the nodes' positions, flat."""
     pts = y.reshape(-1, dim)
     xp, F, S = pts[0], pts[1:1 + m], pts[1 + m:]
-    g = (xp - F[0]) @ facet_normals(F)
-    d = _in_plane(F, xp - lam0 @ S)
+    n = _facet_normal(F)
+    g = np.sum((xp - F[0]) * n)
+    d = xp.copy()
+    for v in range(m):
+        d -= lam0[v] * S[v]
+    d -= np.sum(d * n) * n
     if slip:
-        f = -mu * k * max(-g, 0.0) * d / np.linalg.norm(d)
+        f = -mu * k * max(-g, 0.0) * d / np.sqrt(np.sum(d * d))
     else:
         f = -k_t * d
-    lam = facet_coordinates(F, xp)
-    out = np.zeros_like(pts)
-    out[0] = f
-    out[1:1 + m] = -lam[:, None] * f
-    return out.ravel()
+    lam = _affine(F, xp)
+    out[:] = 0.0
+    out[:dim] = f
+    for v in range(m):
+        out[dim * (1 + v):dim * (2 + v)] = -lam[v] * f
+
+
+@njit(cache=True)
+def _pairs_friction(Y, dim, m, LAM0, k, k_t, mu, SLIP, step, R, K):
+    """Each pair's friction forces R (n, s) and their tangent −∂R/∂y K (n, s, s): central
+    differences, the stick/slip branch held."""
+    size = Y.shape[1]
+    plus, minus = np.empty(size), np.empty(size)
+    for q in range(Y.shape[0]):
+        _pair_friction(Y[q], dim, m, LAM0[q], k, k_t, mu, SLIP[q], R[q])
+        z = Y[q].copy()
+        for j in range(size):
+            z[j] = Y[q, j] + step
+            _pair_friction(z, dim, m, LAM0[q], k, k_t, mu, SLIP[q], plus)
+            z[j] = Y[q, j] - step
+            _pair_friction(z, dim, m, LAM0[q], k, k_t, mu, SLIP[q], minus)
+            z[j] = Y[q, j]
+            K[q, :, j] = -(plus - minus) / (2.0 * step)
 
 
 def facet_friction(x, facets, nodes, pair, gap, stick_facet, stick_lam, k, k_t, mu, ndof,
@@ -540,35 +597,30 @@ def facet_friction(x, facets, nodes, pair, gap, stick_facet, stick_lam, k, k_t, 
     the last accepted step (``stick_facet`` −1: none; ``stick_lam``: the point's affine
     coordinates on it) is held to it within its facet's plane by k_t, up to μ × its
     normal force; its reaction acts at the node's foot. The tangent: central
-    differences of each pair's forces, the stick/slip branch held."""
+    differences of each pair's forces (numba), the stick/slip branch held."""
     dim, m = x.shape[1], facets.shape[1]
     R = np.zeros(ndof)
-    rows, cols, vals = [], [], []
     slipping = np.zeros(nodes.size, bool)
     force = np.zeros(nodes.size)
-    for q in np.flatnonzero((pair >= 0) & (stick_facet >= 0)):
-        who = np.concatenate([[nodes[q]], facets[pair[q]], facets[stick_facet[q]]])
-        y = x[who].ravel()
-        lam0 = stick_lam[q]
-        d = _in_plane(x[facets[pair[q]]], x[nodes[q]] - lam0 @ x[facets[stick_facet[q]]])
-        slip = k_t * np.linalg.norm(d) > mu * k * abs(gap[q])
-        slipping[q] = slip
-        f = _facet_friction(y, dim, m, lam0, k, k_t, mu, slip)
-        force[q] = np.linalg.norm(f[:dim])
-        dofs = (who[:, None] * dim + np.arange(dim)).ravel()
-        np.add.at(R, dofs, -f)
-        J = np.empty((y.size, y.size))
-        for j in range(y.size):
-            e = np.zeros(y.size)
-            e[j] = step
-            J[:, j] = -(_facet_friction(y + e, dim, m, lam0, k, k_t, mu, slip)
-                        - _facet_friction(y - e, dim, m, lam0, k, k_t, mu, slip)) / (2 * step)
-        rows.append(np.repeat(dofs, y.size))
-        cols.append(np.tile(dofs, y.size))
-        vals.append(J.ravel())
-    cat = (lambda a, dt: np.concatenate(a) if a else np.zeros(0, dt))
-    return (R, cat(rows, np.int64), cat(cols, np.int64), cat(vals, float), slipping,
-            force)
+    q = np.flatnonzero((pair >= 0) & (stick_facet >= 0))
+    if q.size == 0:
+        z = np.zeros(0, np.int64)
+        return R, z, z, np.zeros(0), slipping, force
+    who = np.column_stack([nodes[q], facets[pair[q]], facets[stick_facet[q]]])
+    lam0 = np.ascontiguousarray(stick_lam[q])
+    stuck_at = np.einsum("qv,qvd->qd", lam0, x[facets[stick_facet[q]]])
+    d = _in_plane(x[facets[pair[q]]], x[nodes[q]] - stuck_at)
+    slip = k_t * np.linalg.norm(d, axis=1) > mu * k * np.abs(gap[q])
+    Y = np.ascontiguousarray(x[who].reshape(q.size, -1))
+    F, K = np.empty_like(Y), np.empty((q.size, Y.shape[1], Y.shape[1]))
+    _pairs_friction(Y, dim, m, lam0, float(k), float(k_t), float(mu), slip, float(step), F, K)
+    slipping[q] = slip
+    force[q] = np.linalg.norm(F[:, :dim], axis=1)
+    dofs = (who[:, :, None] * dim + np.arange(dim)).reshape(q.size, -1)
+    np.add.at(R, dofs.ravel(), -F.ravel())
+    size = dofs.shape[1]
+    return (R, np.repeat(dofs, size, axis=1).ravel(), np.tile(dofs, (1, size)).ravel(),
+            K.ravel(), slipping, force)
 
 
 def facet_stick_return(x, facets, nodes, pair, gap, stick_facet, stick_lam, k, k_t, mu):

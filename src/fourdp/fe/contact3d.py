@@ -10,7 +10,10 @@ away in the as-printed shape if on the same body; the nearest one's closest poin
 a vertex — gives the gap g = ±|x_p − c|, negative behind the surface by that feature's
 pseudo-normal (the face's normal, the mean of an edge's two faces', a vertex's
 angle-weighted one: Bærentzen & Aanæs), so g stays continuous as a node slides over an
-edge. A node with −depth < g < 0 is in contact, with the penalty ½ k g².
+edge — except at a convex edge or vertex, where the node must be behind every plane
+there: the pseudo-normal's verdict holds where c is the nearest point of the whole
+surface, and a node past a face's edge is nearer the end face beside it, which does not
+face it. A node with −depth < g < 0 is in contact, with the penalty ½ k g².
 
 Since c is the closest point of its feature, δg = e·(δx_p − Σ μ_i δx_i) exactly (e the
 unit direction of x_p − c with g's sign, μ the barycentric coordinates of c): the
@@ -43,6 +46,9 @@ ON_EDGE = 1e-4
 #: a node in contact keeps its triangle while its projection is this little outside it
 #: (barycentric) and the two are within ~8° of parallel (a faceted face, not an edge)
 HOLD, HOLD_COS = 0.1, 0.99
+#: a node this close to a face's plane (× the part's size) is in it: round-off must not
+#: decide whether the flush end of one body lets the other's corner node in
+ON_PLANE = 1e-9
 
 
 def boundary_triangles(mesh) -> np.ndarray:
@@ -188,6 +194,22 @@ def vertex_normals(x: np.ndarray, tri: np.ndarray, n: np.ndarray) -> np.ndarray:
     return _unit(out)
 
 
+def _convex_side(x, tri, tn, xp, owners, tol: float):
+    """For points xp (m, 3) nearest to an edge or vertex whose triangles are ``owners``
+    (m, k; −1 padding): whether the feature is convex (every corner of its triangles
+    behind, within ``tol`` mm, all their planes) and whether the point is behind (within
+    ``tol``: a node in a flush end's plane is in) every one of the planes."""
+    valid = owners >= 0
+    o = np.where(valid, owners, owners.max(initial=0))
+    o = np.where(valid, o, o[:, :1])                     # pad with a real owner: harmless
+    n = tn[o]                                            # (m, k, 3)
+    level = np.einsum("mkd,mkd->mk", x[tri[o, 0]], n)
+    side = np.einsum("md,mkd->mk", xp, n) - level
+    corners = x[tri[o]]                                  # (m, j, 3 corners, 3)
+    height = np.einsum("mjcd,mkd->mkjc", corners, n) - level[:, :, None, None]
+    return np.all(height <= tol, axis=(1, 2, 3)), np.all(side <= tol, axis=1)
+
+
 def node_triangle_pairs(x, X, body, surface: BoundarySurface, nodes, depth: float,
                         exclude: float, held=None):
     """(triangle, gap, feature) (nb,) of each probing node (triangle −1: none; feature as
@@ -237,7 +259,21 @@ def node_triangle_pairs(x, X, body, surface: BoundarySurface, nodes, depth: floa
     vertex = feature >= 4
     pseudo[vertex] = vertex_normals(x, tri, tn)[tri[t[vertex], feature[vertex] - 4]]
     dist = np.linalg.norm(d, axis=1)
-    g = np.where(np.einsum("md,md->m", d, pseudo) < 0, -dist, dist)
+    behind = np.einsum("md,md->m", d, pseudo) < 0
+    # at a convex edge or vertex the point is inside only if behind every plane there
+    # (module docstring): by the pseudo-normal a node past a face's edge would be in
+    # as it sinks below the face's plane and out as it rises, and Newton would cycle
+    off = np.flatnonzero(feature > 0)
+    if off.size:
+        owners = np.full((off.size, surface.corner_of.shape[1]), -1, np.int64)
+        on_edge = feature[off] <= 3
+        owners[on_edge, 0] = t[off[on_edge]]
+        owners[on_edge, 1] = neighbours[t[off[on_edge]], feature[off[on_edge]] - 1]
+        owners[~on_edge] = surface.corner_of[tri[t[off[~on_edge]], feature[off[~on_edge]] - 4]]
+        convex, behind_all = _convex_side(x, tri, tn, x[node[off]], owners,
+                                          ON_PLANE * float(np.ptp(X, axis=0).max()))
+        behind[off[convex]] = behind_all[convex]
+    g = np.where(behind, -dist, dist)
     order = np.lexsort((feature, dist, p))      # per node: the nearest, a face first
     p, t, g, feature, plane, lam = (a[order] for a in (p, t, g, feature, plane, lam))
     first = np.flatnonzero(np.r_[True, p[1:] != p[:-1]])

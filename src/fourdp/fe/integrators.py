@@ -353,7 +353,7 @@ class _Implicit:
         self.tangent = None
         self.failure = None            # why the last step failed, when a term said so
         self.stats = dict(steps=0, rejected_error=0, rejected_newton=0, newton_iterations=0,
-                          factorizations=0, auto_support=self.auto_support,
+                          jumps=0, factorizations=0, auto_support=self.auto_support,
                           linear_solver=self.linear.name, unknowns=self.free.size + self.ncon,
                           time_assembly_s=0.0, time_linear_solve_s=0.0)
 
@@ -626,7 +626,8 @@ class Step:
     """An accepted implicit step, as a step observer sees it: the state ``u`` at ``t``
     (BDF ``order``, step ``dt`` after ``dt_prev``), the accepted history ``u_hist`` at
     ``t_hist`` (newest first, before this step), and the output rows ``outputs`` this
-    step filled (interpolate with :func:`interpolate_outputs`)."""
+    step filled (interpolate with :func:`interpolate_outputs`); ``n_accepted`` counts the
+    accepted steps since the start or the last jump (:func:`_error_stuck`)."""
 
     solver: _Implicit
     t: float
@@ -691,6 +692,8 @@ def _implicit(model, times, opt, progress, observer=None, schedule=None):
     U = np.zeros((len(times), ndof))
     out = 1
     n_acc = 0
+    n_smooth = 0                      # accepted steps since the start or the last jump
+    cuts = []                         # (dt, error) of this step's error rejections
     t = t0
     dt_prev = dt
     if len(times) == 1:
@@ -705,11 +708,11 @@ def _implicit(model, times, opt, progress, observer=None, schedule=None):
             dt = t_end - t
         if schedule is not None:        # replayed steps: no choice, no rejection
             dt = schedule[n_acc] - t
-        order = 1 if n_acc == 0 else 2
+        order = 1 if n_smooth == 0 else 2
         # predictor: polynomial through the accepted history
-        if n_acc == 0:
+        if n_smooth == 0:
             u_pred = us[0].copy()
-        elif n_acc == 1:
+        elif n_smooth == 1:
             u_pred = us[0] + (us[0] - us[1]) * dt / (ts[0] - ts[1])
         else:                           # _quadratic(ts, us, t + dt), compiled
             u_pred = kernels.lagrange((ts[0], ts[1], ts[2]), (us[0], us[1], us[2]), t + dt)
@@ -720,7 +723,7 @@ def _implicit(model, times, opt, progress, observer=None, schedule=None):
         # predictor: it stops where its linear convergence meets the tolerance, and from
         # the cubic start that was 4e-6 mm from the full-Newton shape (1e-6 is tested)
         u_start = u_pred
-        if opt.newton_start == "cubic" and n_acc >= 3 and not solver.linear.reuse:
+        if opt.newton_start == "cubic" and n_smooth >= 3 and not solver.linear.reuse:
             u_start = kernels.lagrange((ts[0], ts[1], ts[2], t3), (us[0], us[1], us[2], u3),
                                        t + dt)      # _cubic, compiled
         hist = dict(dt_prev=dt_prev, eve=eves, zz=zzs, u=us, v=vs, u_pred=u_pred, lam=lam,
@@ -753,7 +756,7 @@ def _implicit(model, times, opt, progress, observer=None, schedule=None):
         u, lam_new, eve, zz, v, reaction, iters = sol
         solver.stats["newton_iterations"] += iters
         # local error: distance to the predictor, scaled to the method's error constant
-        if n_acc >= 1:
+        if n_smooth >= 1:
             # BDF2 with a quadratic predictor: LTE ≈ 2/11 (u − u_pred) at constant steps;
             # BDF1 with a linear one: ½. The scale is global (a displacement field has
             # components that cross zero; per-component relative error would be meaningless)
@@ -765,16 +768,19 @@ def _implicit(model, times, opt, progress, observer=None, schedule=None):
                 # with inertia the state is (u, v): control the velocity's error too (on
                 # u alone, tri3 Fig. 2(b) time-scaled drifts 0.85 mm from the converged
                 # tips at the default tolerances, lightly damped errors accumulating)
-                v_pred = vs[0] + (vs[0] - vs[1]) * dt / (ts[0] - ts[1]) if n_acc == 1 \
+                v_pred = vs[0] + (vs[0] - vs[1]) * dt / (ts[0] - ts[1]) if n_smooth == 1 \
                     else _quadratic(ts, vs, t + dt)
                 scale_v = atol * solver.L / span + opt.rtol * max(np.max(np.abs(v)),
                                                                   np.max(np.abs(vs[0])))
                 err = max(err, c * np.max(np.abs(v - v_pred)) / scale_v)
         else:
             err = 0.0
-        if err > 1.0 and schedule is None:
+        stuck = err > 1.0 and _error_stuck(cuts, dt, err)
+        jump = stuck and dt <= JUMP_STEP * span
+        if err > 1.0 and schedule is None and not jump:
             solver.stats["rejected_error"] += 1
-            dt *= max(0.2, 0.9 * err ** (-1.0 / (order + 1)))
+            cuts.append((dt, err))
+            dt *= 0.1 if stuck else max(0.2, 0.9 * err ** (-1.0 / (order + 1)))
             if dt < 1e3 * np.finfo(float).eps * max(abs(t), span):   # round-off: no
                 raise SolverError(                                       # step advances
                     f"the step size fell to round-off ({dt:.3g} s) at t = {t:.6g} s: the "
@@ -783,20 +789,23 @@ def _implicit(model, times, opt, progress, observer=None, schedule=None):
                     time=t)
             continue
         # accept
+        cuts = []
+        if jump:
+            solver.stats["jumps"] += 1
         t_new = t + dt
         first = out
         while out < len(times) and times[out] <= t_new + 1e-12 * span:
             out += 1
         if out > first:
             U[first:out] = interpolate_outputs(times, range(first, out), t, t_new, ts, u, us,
-                                               n_acc, span)
+                                               n_smooth, span)
         if observer is not None:
-            observer(Step(solver, t_new, dt, dt_prev, order, u, lam_new, ts, us, n_acc,
+            observer(Step(solver, t_new, dt, dt_prev, order, u, lam_new, ts, us, n_smooth,
                           range(first, out)))
         for term in model.terms:
             term.commit(u, t_new)
         u3, t3 = us[2], ts[2]
-        umax = [kernels.max_abs(u) if n_acc == 0 else u_max, umax[0]]
+        umax = [kernels.max_abs(u) if n_smooth == 0 else u_max, umax[0]]
         us = [u, us[0], us[1]]
         ts = [t_new, ts[0], ts[1]]
         eves = [eve, eves[0]]
@@ -807,6 +816,7 @@ def _implicit(model, times, opt, progress, observer=None, schedule=None):
         dt_prev = dt
         t = t_new
         n_acc += 1
+        n_smooth = 0 if jump else n_smooth + 1
         solver.stats["steps"] += 1
         if progress is not None:
             progress(t, t_end)
@@ -814,6 +824,27 @@ def _implicit(model, times, opt, progress, observer=None, schedule=None):
         dt = dt * factor
     stats = dict(solver.stats, wall_time_s=_time.perf_counter() - wall0)
     return _result(model, times, U, stats, opt, reaction)
+
+
+#: a step this short (× the run's span) whose error does not shrink is a jump
+JUMP_STEP = 1e-4
+
+
+def _error_stuck(cuts, dt, err) -> bool:
+    """Whether the error stopped shrinking with the step, as where the solution jumps —
+    a node in contact slides past the edge of the face it pressed on and drops, which no
+    step resolves: error rejections have cut the step 8-fold or more and the error,
+    which a smooth solution would shrink with the step's (order + 1)-th power (by 64 or
+    more), stayed above half of what it was. The step is then cut 10-fold at a time and,
+    once below ``JUMP_STEP`` of the span, accepted as it stands (the state after the
+    jump; the multistep history restarts from it). Not at a long step: there a step can
+    land on a wrong branch — the 80 mm strip's two ends carried through each other, out
+    of the contact's reach, at 1% of the span (tests/test_self_contact_3d.py) — which a
+    shorter one does not."""
+    if len(cuts) < 2:
+        return False
+    dt0, err0 = cuts[0]
+    return dt <= dt0 / 8.0 and err >= 0.5 * err0
 
 
 def _cubic(ts, ys, t):
