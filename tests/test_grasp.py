@@ -12,6 +12,7 @@ to the obstacle's force; and a design for a holding force reaches it.
 from __future__ import annotations
 
 import importlib.util
+import json
 from pathlib import Path
 
 import numpy as np
@@ -19,7 +20,7 @@ import pytest
 
 import fourdp
 from fourdp.design.designfile import load_design
-from fourdp.design.loop import run_design
+from fourdp.design.loop import design_simulator, run_design
 from fourdp.design.record import open_design
 from fourdp.modelfile import build_model, read_model_data
 
@@ -139,3 +140,34 @@ def test_a_free_20g_object_is_lost_where_its_weight_passes_the_hold():
         model.simulate(spec.times, spec.options)
     lost_at = heavy * (lost.value.time - 90.0) / 3.0
     assert 0.00981 * 5 < lost_at < heavy
+
+
+def test_a_second_design_variable_sets_the_object_deeper_for_a_stronger_grasp(tmp_path):
+    """studies/gripper_grasp_depth_design.toml (coarser mesh; CMA-ES with a budget of 4,
+    which it spends as two generations of 4): finger length and the object's distance
+    from the holder, for the largest holding force (a target beyond reach, so "not
+    reached"). The record keeps both variables (mm) per evaluation; the object moved in
+    the model (the field ``terms[0].center[0]``); and the best grasp found holds more
+    than the same finger with the object where the one-variable study puts it (24 mm; a
+    separate simulation)."""
+    design = tmp_path / "depth.toml"
+    design.write_text((ROOT / "studies" / "gripper_grasp_depth_design.toml").read_text()
+                      .replace('model = "gripper_grasp_model.toml"',
+                               f'model = "{MODEL.as_posix()}"')
+                      .replace("population = 6, max_evaluations = 48",
+                               'population = 4, max_evaluations = 4, executor = "serial"')
+                      .replace('"time.frames" = 2', f'"time.frames" = 2\n"mesh.nodes" = {COARSE}'),
+                      encoding="utf-8")
+    plugins = fourdp.plugin_manager()
+    spec = load_design(design, plugins)
+    outcome = run_design(spec, plugins, tmp_path / "depth.h5")
+    ds = open_design(tmp_path / "depth.h5")
+    assert list(ds.variable.values) == ["length", "center[0]"]
+    assert json.loads(ds.variable.attrs["units"]) == ["mm", "mm"]
+    assert ds.sizes["iteration"] == outcome.simulations >= 4 and not outcome.reached
+    l, a = outcome.x
+    assert 22.0 <= l <= 32.0 and 10.0 <= a <= 28.0
+    sim = design_simulator(spec, plugins)
+    assert sim.model_at([l, a]).model.terms[0].center[0] == pytest.approx(a)
+    at_24 = sim([l, 24.0]).metrics[0]
+    assert outcome.metric == pytest.approx(ds.metric.values.max()) and outcome.metric > at_24

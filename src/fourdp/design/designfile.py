@@ -47,7 +47,14 @@ from .problem import Constraint, Variable
 
 #: the unit of a model field, by its last path component (for tables and records)
 FIELD_UNITS = {"length": "mm", "thickness": "mm", "width": "mm", "E": "MPa", "viscosity": "MPa s",
-          "density": "t/mm3", "tau": "s"}
+          "density": "t/mm3", "tau": "s", "center": "mm", "radius": "mm", "point": "mm",
+          "mirror_y": "mm"}
+
+
+def field_unit(path: str) -> str:
+    """The unit of the model field at ``path``, by its last name (``terms[0].center[0]``:
+    center's, mm); "" where unknown."""
+    return FIELD_UNITS.get([k for k in paths.parse(path) if isinstance(k, str)][-1], "")
 
 
 @dataclass(frozen=True)
@@ -247,6 +254,6 @@ def _variable(vt: Table, model_data: dict) -> Variable:
     if scale == 0.0:
         raise vt.error("scale", "must not be 0 (the fields get scale × the variable)")
     vt.finish()
-    unit = FIELD_UNITS.get(paths.parse(names[0])[-1], "") if scale == 1.0 else ""
+    unit = field_unit(names[0]) if scale == 1.0 else ""
     return Variable(names[0], bounds[0], bounds[1], initial, unit=unit, also=tuple(names[1:]),
                     scale=scale)

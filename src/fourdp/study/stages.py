@@ -42,7 +42,7 @@ from pathlib import Path
 
 from ..config import Table, load_toml
 from ..design import paths
-from ..design.designfile import design_from_table
+from ..design.designfile import design_from_table, field_unit
 from ..errors import UserError
 from ..modelfile import ModelData
 
@@ -149,18 +149,13 @@ def parse_stages(top: Table, study_path: Path, plugins) -> tuple[list[Stage], di
         results[result] = {
             "stage": stage, "variable": var_path,
             "symbol": entry.string("symbol", result),
-            "units": entry.string("units", _units(var_path)),
+            "units": entry.string("units", field_unit(var_path)),
             "paper": entry.number("paper", None),
             "note": entry.string("note", ""),
         }
         entry.finish()
     rt.finish()
     return stages, results
-
-
-def _units(path: str) -> str:
-    from ..design.designfile import FIELD_UNITS
-    return FIELD_UNITS.get(paths.parse(path)[-1], "")
 
 
 # -- running them in order ---------------------------------------------------------------

@@ -63,7 +63,7 @@ from pathlib import Path
 from .. import schema
 from ..config import Table, load_toml
 from ..design import paths
-from ..design.designfile import FIELD_UNITS, DesignSpec, design_from_table
+from ..design.designfile import DesignSpec, design_from_table, field_unit
 from ..design.check import check_design
 from ..design.record import header_attrs
 from ..errors import UserError
@@ -326,8 +326,7 @@ def _default_units(path: str | None, base: DesignSpec) -> str:
     head, rest = sweep.split(path)
     if head == "design" and rest == "target":
         return type(base.metric).unit
-    last = paths.parse(rest)[-1]
-    return FIELD_UNITS.get(last, "") if isinstance(last, str) and head == "model" else ""
+    return field_unit(rest) if head == "model" else ""
 
 
 def _check_axes(axes: list[Axis], fixed: dict, sw: Table) -> None:
