@@ -13,6 +13,9 @@ fails on time.
    iterations, the deepest penetration of a z layer — and its 2D plane-strain twin.
 6. Free body: the 5 g object let go in the grasp (studies/gripper_hold_model.toml,
    41 × 21) — wall time, steps, where it hangs.
+7. Friction on self-contact: a block dragged 0.5 mm over another of the same mesh
+   (tests/test_friction.py::stacked_blocks), quad4 and hex8 — wall time (median of 3),
+   steps, jumps accepted, the friction force against μN.
 4. Friction: the gripper grasp (studies/gripper_grasp_model.toml, 21 × 11 and 41 × 21 per
    finger) with μ = 0.5 against μ = 0 — wall time (median of 3), steps, Newton
    iterations and the holding force (the obstacle's peak force against the pull).
@@ -151,6 +154,21 @@ def free_body() -> None:
           f"hangs {last['offset'][0]:.3f} mm down, carried {last['force'][0]:.5f} N")
 
 
+def self_contact_friction() -> None:
+    sys.path.insert(0, str(ROOT / "tests"))
+    from test_friction import MU, stacked_blocks
+    print("friction on self-contact, a block dragged 0.5 mm over another (medians of 3):")
+    for dim in (2, 3):
+        def run():
+            model, _, term, _ = stacked_blocks(0.01, 0.5, dim)
+            return model.simulate(np.linspace(0.0, 1.0, 11)), term
+        t, _, (r, term) = median_time(run, repeats=3)
+        last = term.history[-1]
+        print(f"  {dim}D: {t:5.2f} s, {int(r.stats['steps'])} steps, {int(r.stats['jumps'])} "
+              f"jumps, friction {last['friction_force']:.5f} N = "
+              f"{last['friction_force'] / (MU * last['normal_force']):.9f} μN")
+
+
 if __name__ == "__main__":
     self_contact_cases()
     gripper()
@@ -158,3 +176,4 @@ if __name__ == "__main__":
     grasp()
     self_contact_3d()
     free_body()
+    self_contact_friction()
