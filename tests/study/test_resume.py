@@ -195,10 +195,13 @@ def _running_in_group(pgid: int, wait: float) -> list[str]:
         time.sleep(0.1)
 
 
-def test_ctrl_c_stops_the_workers_and_leaves_a_resumable_record(tmp_path, plugins):
-    """SIGINT to the whole process group (what Ctrl-C in a terminal sends) while two
-    worker processes run cases: exit 130, no process left, record resumable. (How fast it
-    stops is not asserted: speed belongs in bench/, and a loaded CI machine varies.)"""
+@pytest.mark.parametrize("sig, group", [(signal.SIGINT, True), (signal.SIGTERM, False)],
+                         ids=["ctrl-c", "sigterm"])
+def test_ctrl_c_stops_the_workers_and_leaves_a_resumable_record(tmp_path, plugins, sig, group):
+    """SIGINT to the whole process group (what Ctrl-C in a terminal sends), or SIGTERM to
+    studyctl alone (``kill``, a batch scheduler's time limit), while two worker processes
+    run cases: exit 130, no process left, record resumable. (How fast it stops is not
+    asserted: speed belongs in bench/, and a loaded CI machine varies.)"""
     # more cases than the small study, so that the interrupt lands while work remains
     # however fast the machine is (a case ends in bursts of records)
     longer = SMALL.replace("values = [15.0, 30.0]", "values = [15.0, 20.0, 25.0, 30.0]")
@@ -221,7 +224,10 @@ def test_ctrl_c_stops_the_workers_and_leaves_a_resumable_record(tmp_path, plugin
         while proc.poll() is None and _records(journal) < 6 and time.monotonic() - t0 < 120:
             time.sleep(0.01)
         if proc.poll() is None:
-            os.killpg(proc.pid, signal.SIGINT)
+            if group:
+                os.killpg(proc.pid, sig)
+            else:
+                proc.send_signal(sig)
             break
         proc.communicate(timeout=120)
         out.unlink(missing_ok=True)

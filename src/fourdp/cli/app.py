@@ -9,6 +9,7 @@ once, so commands never do. Tables and summaries go to stdout, progress to stder
 
 from __future__ import annotations
 
+import signal
 import traceback
 from typing import TYPE_CHECKING
 
@@ -83,6 +84,13 @@ def studyctl(ctx: click.Context, debug: bool, plugin_dirs: tuple[str, ...],
     ctx.obj = App(debug, plugin_dirs, trace_hooks)
 
 
+def _terminated(signum, frame):
+    raise KeyboardInterrupt
+
+
 def main() -> None:
-    """Console-script entry point."""
+    """Console-script entry point. SIGTERM (``kill``, a batch scheduler's time limit)
+    stops a run as Ctrl-C does — its worker processes ended, a study's record left
+    resumable — instead of killing this process alone and leaving its workers running."""
+    signal.signal(signal.SIGTERM, _terminated)
     studyctl(prog_name="studyctl")
