@@ -68,3 +68,35 @@ def test_kill_9_keeps_the_old_record_and_the_next_run_replaces_it(tmp_path):
     new, first = open_design(record), open_design(tmp_path / "old.h5")
     for name in ("design_value", "metric", "objective", "final_position"):
         assert np.array_equal(new[name].values, first[name].values), name
+
+
+def test_sigterm_stops_a_population_design_and_its_workers(tmp_path):
+    """SIGTERM (``kill``, a batch scheduler's time limit) during a CMA-ES design whose
+    generation runs in worker processes: one line, exit 130 (not a traceback, not
+    click's "Aborted!" and 1), and no process of the run left computing."""
+    command = [str(STUDYCTL), "design", str(ROOT / "studies" / "gripper_grasp_depth_design.toml"),
+               "-o", "rec.h5"]
+    proc = subprocess.Popen(command, cwd=tmp_path, stdout=subprocess.DEVNULL,
+                            stderr=subprocess.PIPE, text=True, start_new_session=True)
+    # wait for the workers (studyctl, the forkserver, the resource tracker, 2 workers):
+    # a kill while the forkserver is still starting them is a different matter — the
+    # half-born worker prints multiprocessing's own traceback
+    t0 = time.monotonic()
+    while len(_alive(proc.pid)) < 5 and proc.poll() is None and time.monotonic() - t0 < 60:
+        time.sleep(0.05)
+    time.sleep(2.0)                          # the workers are simulating the first points
+    assert proc.poll() is None               # a generation of 41 x 21 grasps takes > 10 s
+    proc.terminate()
+    _, err = proc.communicate(timeout=60)    # (orphaned workers would hold stderr open)
+    assert proc.returncode == 130 and "interrupted" in err and "Traceback" not in err, err
+    deadline = time.monotonic() + 30
+    while _alive(proc.pid) and time.monotonic() < deadline:
+        time.sleep(0.1)
+    assert _alive(proc.pid) == []
+
+
+def _alive(pgid: int) -> list[str]:
+    """The process group's processes that are not zombies."""
+    ps = subprocess.run(["ps", "-o", "stat=", "-g", str(pgid)], capture_output=True,
+                        text=True).stdout.split()
+    return [s for s in ps if not s.startswith("Z")]

@@ -16,7 +16,7 @@ from typing import TYPE_CHECKING
 import click
 from rich.console import Console
 
-from ..errors import EXIT_SOLVER, EXIT_USER, SolverError, UserError
+from ..errors import EXIT_INTERRUPTED, EXIT_SOLVER, EXIT_USER, SolverError, UserError
 from ..plugins import Plugins, plugin_manager
 
 if TYPE_CHECKING:
@@ -69,6 +69,9 @@ class _Group(click.Group):
             message = " ".join(str(exc).split())
             click.echo(f"error: {message}", err=True)
             ctx.exit(EXIT_USER if isinstance(exc, UserError) else EXIT_SOLVER)
+        except KeyboardInterrupt:     # Ctrl-C or SIGTERM in a command without its own say
+            click.echo("interrupted", err=True)
+            ctx.exit(EXIT_INTERRUPTED)
 
 
 @click.group(cls=_Group, context_settings={"help_option_names": ["-h", "--help"]})
