@@ -36,6 +36,7 @@ from fourdp.modelfile import build_model, load_model, read_model_data
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(Path(__file__).resolve().parent))
+sys.path.insert(0, str(ROOT / "tests"))               # the tests' model builders
 from _common import median_time  # noqa: E402
 
 STUDIES = ROOT / "studies"
@@ -134,7 +135,6 @@ def grasp() -> None:
 
 
 def self_contact_3d() -> None:
-    sys.path.insert(0, str(ROOT / "tests"))
     from test_self_contact_3d import fig2b_80mm, slices
     print("3D self-contact, the 80 mm strip (hex27, u_z = 0) against 2D plane strain:")
     for nodes, repeats in (((21, 5), 3), ((31, 9), 1)):
@@ -155,7 +155,6 @@ def free_body() -> None:
 
 
 def self_contact_friction() -> None:
-    sys.path.insert(0, str(ROOT / "tests"))
     from test_friction import MU, stacked_blocks
     print("friction on self-contact, a block dragged 0.5 mm over another (medians of 3):")
     for dim in (2, 3):

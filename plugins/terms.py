@@ -980,7 +980,6 @@ class SelfContact(Term):
             self.surface = boundary_surface(mesh)
             self.tri = self.surface.tri
             nodes = np.unique(self.tri)
-            self.step = 1e-7 * float(np.ptp(mesh.X, axis=0).max())
         else:
             self.seg = boundary_segments(mesh)
             nodes, adjacent = boundary_node_segments(self.seg, mesh.n_nodes)
@@ -990,6 +989,7 @@ class SelfContact(Term):
         self.nodes = nodes[keep]
         if mesh.dim == 2:
             self.adjacent = np.ascontiguousarray(adjacent[keep])
+        self.step = 1e-7 * float(np.ptp(mesh.X, axis=0).max())   # the FD tangents' step
         self.body = bodies(mesh)
         thickness = wall_thickness(mesh.X, self.facets, self.body) or \
             min(float(np.ptp(mesh.X[self.body == b, 1])) for b in range(self.body.max() + 1))
@@ -1031,7 +1031,7 @@ class SelfContact(Term):
     def _friction(self, x, pair, gap):
         return facet_friction(x, self.facets, self.nodes, pair, gap, self.stick_facet,
                               self.stick_lam, self.stiffness, self.k_t, self.mu, x.size,
-                              1e-7 * float(np.ptp(self.X, axis=0).max()))
+                              self.step)
 
     def commit(self, u, t):
         if self.mu == 0:

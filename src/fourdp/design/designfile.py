@@ -45,7 +45,7 @@ from . import paths
 from .optimizer import Optimizer
 from .problem import Constraint, Variable
 
-#: the unit of a model field, by its last path component (for tables and records)
+#: the unit of a model field, by its last name (:func:`field_unit`; tables and records)
 FIELD_UNITS = {"length": "mm", "thickness": "mm", "width": "mm", "E": "MPa", "viscosity": "MPa s",
           "density": "t/mm3", "tau": "s", "center": "mm", "radius": "mm", "point": "mm",
           "mirror_y": "mm"}

@@ -504,14 +504,6 @@ def _in_plane(F, d):
     return d - np.sum(d * n, axis=-1, keepdims=True) * n
 
 
-def facet_coordinates(F, q):
-    """The facet's affine coordinates λ (m,) of the foot of q on the facet's line/plane
-    (λ may leave [0, 1]: the point lies beyond the facet)."""
-    E = (F[1:] - F[0]).T
-    lam = np.linalg.lstsq(E, q - F[0], rcond=None)[0]
-    return np.concatenate([[1.0 - lam.sum()], lam])
-
-
 @njit(cache=True)
 def _facet_normal(F):
     """Outward unit normal of one facet (F: its m corners, (m, d)), as facet_normals."""
@@ -528,8 +520,9 @@ def _facet_normal(F):
 
 
 @njit(cache=True)
-def _affine(F, q):
-    """The facet's affine coordinates of the foot of q, as facet_coordinates."""
+def facet_coordinates(F, q):
+    """The facet's affine coordinates λ (m,) of the foot of q on the facet's line/plane
+    (F: its m corners (m, d); λ may leave [0, 1]: the point lies beyond the facet)."""
     m = F.shape[0]
     lam = np.empty(m)
     e1, w = F[1] - F[0], q - F[0]
@@ -565,7 +558,7 @@ def _pair_friction(y, dim, m, lam0, k, k_t, mu, slip, out):
         f = -mu * k * max(-g, 0.0) * d / np.sqrt(np.sum(d * d))
     else:
         f = -k_t * d
-    lam = _affine(F, xp)
+    lam = facet_coordinates(F, xp)
     out[:] = 0.0
     out[:dim] = f
     for v in range(m):

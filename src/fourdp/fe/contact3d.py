@@ -200,8 +200,7 @@ def _convex_side(x, tri, tn, xp, owners, tol: float):
     behind, within ``tol`` mm, all their planes) and whether the point is behind (within
     ``tol``: a node in a flush end's plane is in) every one of the planes."""
     valid = owners >= 0
-    o = np.where(valid, owners, owners.max(initial=0))
-    o = np.where(valid, o, o[:, :1])                     # pad with a real owner: harmless
+    o = np.where(valid, owners, owners[:, :1])          # pad with a real owner: harmless
     n = tn[o]                                            # (m, k, 3)
     level = np.einsum("mkd,mkd->mk", x[tri[o, 0]], n)
     side = np.einsum("md,mkd->mk", xp, n) - level
